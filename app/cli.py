@@ -1,0 +1,49 @@
+"""The ``sglafollow`` command line.
+
+Subcommands live in :mod:`app.commands` (one module each). An unknown subcommand or a bad argument
+prints a usage message and exits with status 2 (argparse's convention); a :class:`UserError` or
+:class:`tracker.errors.TrackerInputError` raised by a command is printed as ``sglafollow: error: ...``
+and also exits with status 2.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from typing import Sequence
+
+from app.errors import UserError
+from tracker.errors import TrackerError
+
+#: Subcommand modules, imported lazily so ``sglafollow --help`` stays fast.
+COMMAND_MODULES: tuple[str, ...] = (
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sglafollow",
+        description="Onboard visual follow-me for PX4/ArduPilot drones built on the SGLATrack tracker.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (UserError, TrackerError) as exc:
+        print(f"sglafollow: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("sglafollow: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
