@@ -1,0 +1,139 @@
+"""The SGLATrack tracker: crop -> network -> Hann-windowed peak -> box, as the official tracker class.
+
+Frames are H x W x 3 uint8 **RGB**; boxes ``(x, y, w, h)`` in image pixels (top-left + size).
+"""
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import numpy as np
+import torch
+
+from tracker.checkpoint import load_into
+from tracker.errors import TrackerError
+from tracker.interface import BoxXYWH, Tracker, TrackResult, validate_box, validate_frame
+from tracker.models import INFERENCE_MODES, SGLATrack, build_sglatrack
+from tracker.postprocessing import clip_box, map_box_back
+from tracker.preprocessing import Normalizer, hann_window, sample_target
+
+
+@dataclass
+class SGLATrackConfig:
+    """Options of :class:`SGLATrackTracker`.
+
+    Attributes:
+        variant: ``deit`` (default, SGLATrack-DeiT*), ``vit`` or ``eva``.
+        mode: inference mode, one of ``direct`` (default: l* = 6 + selection module), ``adaptive``,
+            ``fixed``, ``full`` (see :class:`tracker.models.backbone.SGLATrackBackbone`).
+        saturation_threshold: ``adaptive`` mode's cosine-similarity threshold mu (0..1).
+        fixed_block: ``fixed`` mode's single later block (0-based, 6..11).
+        use_hann_window: multiply the score map by the cosine window before taking the peak (official: on).
+        clip_margin_px: ``clip_box`` margin in pixels (official: 10).
+        device: ``cpu`` (default) or ``cuda`` / ``cuda:N`` (only when asked and present).
+        fused_attn: use fused scaled-dot-product attention (faster; differs from the official explicit path
+            by ~1e-6 in features and ~1e-4 px in boxes).
+    """
+
+    variant: str = "deit"
+    mode: str = "direct"
+    saturation_threshold: float = 0.92
+    fixed_block: int = 6
+    use_hann_window: bool = True
+    clip_margin_px: float = 10.0
+    device: str = "cpu"
+    fused_attn: bool = False
+
+    def validate(self) -> None:
+        if self.mode not in INFERENCE_MODES:
+            raise TrackerError(f"unknown inference mode {self.mode!r}; choose one of: {', '.join(INFERENCE_MODES)}")
+        if not 0.0 < self.saturation_threshold < 1.0:
+            raise TrackerError(f"saturation_threshold must be in (0, 1), got {self.saturation_threshold}")
+        if not 6 <= self.fixed_block <= 11:
+            raise TrackerError(f"fixed_block must be one of the later blocks 6..11, got {self.fixed_block}")
+
+
+def resolve_device(name: str) -> torch.device:
+    """``cpu`` or an available CUDA device; a clear error if CUDA is asked for but absent."""
+    try:
+        dev = torch.device(name)
+    except RuntimeError:
+        raise TrackerError(f"unknown device {name!r} (use 'cpu' or 'cuda')") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise TrackerError(f"device {name!r} requested but CUDA is not available on this machine")
+    if dev.type not in ("cpu", "cuda"):
+        raise TrackerError(f"unsupported device {name!r} (use 'cpu' or 'cuda')")
+    return dev
+
+
+class SGLATrackTracker(Tracker):
+    """SGLATrack behind the project's :class:`Tracker` interface."""
+
+    name = "sglatrack"
+
+    def __init__(self, network: SGLATrack, config: Optional[SGLATrackConfig] = None) -> None:
+        self.config = config or SGLATrackConfig(variant=network.cfg.name)
+        self.config.validate()
+        self.device = resolve_device(self.config.device)
+        self.network = network.to(self.device).eval()
+        self.network.backbone.set_fused_attn(self.config.fused_attn)
+        vc = network.cfg
+        self._vc = vc
+        self._normalize = Normalizer(self.device)
+        self._window = hann_window(vc.search_grid, self.device)
+        self._template: Optional[torch.Tensor] = None
+        self.state: Optional[BoxXYWH] = None
+
+    @classmethod
+    def from_checkpoint(cls, path: str | os.PathLike[str], config: Optional[SGLATrackConfig] = None) -> "SGLATrackTracker":
+        """Build the configured variant and load ``path`` (official container) strictly."""
+        config = config or SGLATrackConfig()
+        config.validate()
+        network = build_sglatrack(config.variant, fused_attn=config.fused_attn)
+        load_into(network, path, variant=config.variant)
+        return cls(network, config)
+
+    def initialize(self, frame: np.ndarray, box_xywh: Sequence[float]) -> None:
+        frame = validate_frame(frame)
+        box = validate_box(box_xywh, frame.shape, "init box")
+        crop = sample_target(frame, box, self._vc.template_factor, self._vc.template_size_px)
+        self._template = self._normalize(crop.image)
+        self.state = box
+
+    @torch.inference_mode()
+    def track(self, frame: np.ndarray, prior_box: Optional[Sequence[float]] = None) -> TrackResult:
+        self._require_initialized(self._template is not None)
+        t0 = time.perf_counter()
+        frame = validate_frame(frame)
+        H, W = frame.shape[:2]
+        prior_used = prior_box is not None
+        state = validate_box(prior_box, frame.shape, "prior_box") if prior_used else self.state
+        vc = self._vc
+        crop = sample_target(frame, state, vc.search_factor, vc.search_size_px)
+        search = self._normalize(crop.image)
+        t1 = time.perf_counter()
+        out = self.network(self._template, search, mode=self.config.mode,
+                           saturation_threshold=self.config.saturation_threshold,
+                           fixed_block=self.config.fixed_block)
+        score_map = out.score_map * self._window if self.config.use_hann_window else out.score_map
+        boxes, peak, _ = self.network.box_head.decode(score_map, out.size_map, out.offset_map)
+        pred = (boxes.view(-1, 4).mean(dim=0) * vc.search_size_px / crop.resize_factor).tolist()
+        raw_peak = float(out.score_map.max())
+        score = float(peak[0])
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)
+        t2 = time.perf_counter()
+        new_state = clip_box(map_box_back(pred, state, crop.resize_factor, vc.search_size_px), H, W,
+                             margin=self.config.clip_margin_px)
+        self.state = new_state
+        t3 = time.perf_counter()
+        bb = out.backbone
+        sel = None if bb.selected_block is None else int(bb.selected_block[0])
+        return TrackResult(
+            box_xywh=new_state, score=score, selected_block=sel, blocks_run=tuple(bb.blocks_run),
+            latency_ms={"preprocess": (t1 - t0) * 1e3, "network": (t2 - t1) * 1e3,
+                        "postprocess": (t3 - t2) * 1e3, "total": (t3 - t0) * 1e3},
+            prior_used=prior_used, raw_score=raw_peak,
+        )
