@@ -1,0 +1,259 @@
+"""Follower step: limits for any input (incl. NaN), soft start, safety aborts, geofence, search."""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from control.camera_model import CameraIntrinsics
+from control.command import CommandMode, FollowCommand
+from control.config import ControlConfig
+from control.follow import Follower
+from control.limits import SafetyLimits
+from control.state_machine import FollowState
+from control.telemetry import VehicleTelemetry
+
+CAM = CameraIntrinsics.from_fov(640, 480, math.radians(80))
+BOX = (300.0, 180.0, 40.0, 100.0)
+
+
+def assert_within_limits(cmd: FollowCommand, cfg: ControlConfig) -> None:
+    lim = cfg.limits
+    eps = 1e-9
+    assert cmd.all_finite(), cmd
+    assert math.hypot(cmd.vx_body_m_s, cmd.vy_body_m_s) <= lim.max_horizontal_speed_m_s + eps
+    assert abs(cmd.vz_body_m_s) <= lim.max_vertical_speed_m_s + eps
+    assert abs(cmd.yaw_rate_rad_s) <= math.radians(lim.max_yaw_rate_deg_s) + eps
+    assert abs(cmd.gimbal_pitch_rate_rad_s) <= math.radians(lim.gimbal_max_rate_deg_s) + eps
+    assert abs(cmd.gimbal_yaw_rate_rad_s) <= math.radians(lim.gimbal_max_rate_deg_s) + eps
+    assert math.radians(lim.gimbal_pitch_min_deg) - eps <= cmd.gimbal_pitch_rad <= math.radians(lim.gimbal_pitch_max_deg) + eps
+    assert math.radians(lim.gimbal_yaw_min_deg) - eps <= cmd.gimbal_yaw_rad <= math.radians(lim.gimbal_yaw_max_deg) + eps
+    if cmd.mode is not CommandMode.FOLLOW:
+        assert cmd.vx_body_m_s == cmd.vy_body_m_s == cmd.vz_body_m_s == 0.0
+
+
+def engaged(cfg: ControlConfig | None = None, t0: float = 0.0) -> tuple[Follower, float]:
+    """A follower that has acquired BOX and is following at the returned time."""
+    f = Follower(cfg or ControlConfig())
+    f.start(t0)
+    t = t0
+    for _ in range(f.config.state_machine.acquire_frames):
+        t += 0.05
+        step = f.step(t, BOX, 0.9, VehicleTelemetry(), intrinsics=CAM)
+    assert step.state is FollowState.FOLLOWING
+    return f, t
+
+
+SPECIALS = [math.nan, math.inf, -math.inf, 1e300, -1e300]
+
+
+def random_value(rng, scale):
+    return float(rng.choice(SPECIALS)) if rng.random() < 0.05 else float(rng.normal(0.0, scale))
+
+
+def random_telemetry(rng) -> VehicleTelemetry:
+    return VehicleTelemetry(
+        roll_rad=random_value(rng, 0.3), pitch_rad=random_value(rng, 0.3), yaw_rad=random_value(rng, 3.0),
+        height_agl_m=random_value(rng, 30.0), north_m=random_value(rng, 300.0), east_m=random_value(rng, 300.0),
+        down_m=random_value(rng, 30.0), gimbal_pitch_rad=random_value(rng, 1.0), gimbal_yaw_rad=random_value(rng, 1.0),
+        pilot_mode_ok=bool(rng.random() > 0.003), link_ok=bool(rng.random() > 0.003), camera_ok=bool(rng.random() > 0.003),
+    )
+
+
+def random_box(rng):
+    r = rng.random()
+    if r < 0.1:
+        return None
+    if r < 0.15:
+        return tuple(float(rng.choice(SPECIALS)) if rng.random() < 0.5 else 10.0 for _ in range(4))
+    if r < 0.2:
+        return (float(rng.normal(0, 2000)), float(rng.normal(0, 2000)), float(rng.normal(0, 300)), float(rng.normal(0, 300)))
+    return (float(rng.uniform(-50, 640)), float(rng.uniform(-50, 480)), float(rng.uniform(2, 300)), float(rng.uniform(2, 300)))
+
+
+@pytest.mark.parametrize("seed,source,gimbal_yaw,lateral", [
+    (0, "box_size", False, False), (1, "ground_plane", True, True), (2, "ground_plane", False, True),
+    (3, "box_size", True, False),
+])
+def test_every_output_respects_limits_for_random_inputs_including_nan(seed, source, gimbal_yaw, lateral) -> None:
+    rng = np.random.default_rng(seed)
+    cfg = ControlConfig()
+    cfg.follow.distance_source = source
+    cfg.gimbal.yaw_enabled = gimbal_yaw
+    cfg.follow.lateral_enabled = lateral
+    cfg.state_machine.search_enabled = True
+    f = Follower(cfg)
+    t = 0.0
+    modes = set()
+    for i in range(3000):
+        if i % 300 == 0:
+            f.start(t)
+        t += float(rng.choice([0.0, 0.033, 0.066, 0.2, 1.0], p=[0.05, 0.6, 0.2, 0.1, 0.05]))
+        t_in = t if rng.random() > 0.01 else float(rng.choice([math.nan, t - 5.0]))
+        telemetry = random_telemetry(rng) if rng.random() < 0.3 else VehicleTelemetry(
+            yaw_rad=0.1 * i, height_agl_m=float(rng.uniform(0, 120)), north_m=float(rng.uniform(-400, 400)),
+            gimbal_pitch_rad=float(rng.uniform(-1.6, 0.4)))
+        r = rng.random()
+        score = float(rng.choice([math.nan, -1.0, 2.0])) if r < 0.03 else float(rng.uniform(0, 1)) if r < 0.15 else 0.9
+        smooth = (300.0 + 200.0 * math.sin(0.01 * i), 200.0 + 100.0 * math.cos(0.013 * i), 40.0, 90.0)
+        box = smooth if rng.random() < 0.8 else random_box(rng)
+        step = f.step(t_in, box, score, telemetry, intrinsics=CAM if i % 2 else None, image_size=(640, 480))
+        assert_within_limits(step.command, cfg)
+        modes.add(step.command.mode)
+    assert modes == {CommandMode.NONE, CommandMode.HOLD, CommandMode.FOLLOW}
+
+
+def test_nan_telemetry_gives_hold_with_reason_never_nan() -> None:
+    f, t = engaged()
+    step = f.step(t + 0.05, BOX, 0.9, VehicleTelemetry(height_agl_m=math.nan), intrinsics=CAM)
+    assert step.command.mode is CommandMode.HOLD and "height_agl_m=nan" in step.command.reason
+    assert step.command.all_finite()
+    step = f.step(math.nan, BOX, 0.9, VehicleTelemetry(), intrinsics=CAM)
+    assert step.command.mode is CommandMode.HOLD and "invalid timestamp" in step.command.reason
+    step = f.step(t - 1.0, BOX, 0.9, VehicleTelemetry(), intrinsics=CAM)
+    assert step.command.mode is CommandMode.HOLD and "backwards" in step.command.reason
+    step = f.step(t + 0.1, (math.nan, 0, 10, 10), 0.9, VehicleTelemetry(), intrinsics=CAM)
+    assert step.state is FollowState.COASTING and "not finite" in step.transitions[0].reason
+
+
+def test_soft_start_bounds_the_first_second_of_commands() -> None:
+    cfg = ControlConfig()
+    cfg.follow.distance_source = "ground_plane"  # far target: forward loop saturates
+    cfg.height.desired_height_m = 30.0  # and a large height error
+    far_right_box = (600.0, 300.0, 10.0, 20.0)
+    f = Follower(cfg)
+    f.start(0.0)
+    t = 0.0
+    engaged_at = None
+    worst = 0.0
+    telemetry = VehicleTelemetry(height_agl_m=10.0, gimbal_pitch_rad=math.radians(-20))
+    while t < 3.0:
+        t += 1 / 30
+        step = f.step(t, far_right_box, 0.9, telemetry, intrinsics=CAM)
+        if engaged_at is None and step.state is FollowState.FOLLOWING:
+            engaged_at = t
+        if engaged_at is not None:
+            c = step.command
+            ramp = min(1.0, (t - engaged_at) / cfg.state_machine.soft_start_s)
+            lim = cfg.limits
+            assert math.hypot(c.vx_body_m_s, c.vy_body_m_s) <= cfg.follow.max_speed_m_s * ramp + 1e-9
+            assert abs(c.vz_body_m_s) <= lim.max_vertical_speed_m_s * ramp + 1e-9
+            assert abs(c.yaw_rate_rad_s) <= math.radians(lim.max_yaw_rate_deg_s) * ramp + 1e-9
+            assert abs(c.gimbal_pitch_rate_rad_s) <= math.radians(lim.gimbal_max_rate_deg_s) * ramp + 1e-9
+            if t - engaged_at < 0.01:
+                assert c.vx_body_m_s == 0.0 and c.yaw_rate_rad_s == 0.0  # no step at engagement
+            worst = max(worst, abs(c.yaw_rate_rad_s))
+    assert engaged_at is not None
+    assert worst > 0.5 * math.radians(cfg.limits.max_yaw_rate_deg_s)  # the limit was actually reached later
+
+
+@pytest.mark.parametrize("flag,words", [("pilot_mode_ok", "pilot took over"), ("link_ok", "link"),
+                                        ("camera_ok", "camera failure")])
+def test_pilot_link_or_camera_failure_aborts_and_stops_commanding(flag, words) -> None:
+    f, t = engaged()
+    step = f.step(t + 0.05, BOX, 0.9, replace(VehicleTelemetry(), **{flag: False}), intrinsics=CAM)
+    assert step.state is FollowState.ABORTED
+    assert step.transitions[-1].from_state is FollowState.FOLLOWING and words in step.transitions[-1].reason
+    assert step.command.mode is CommandMode.NONE
+    # stays aborted when the flag recovers, until the operator starts again
+    step = f.step(t + 0.1, BOX, 0.9, VehicleTelemetry(), intrinsics=CAM)
+    assert step.state is FollowState.ABORTED and step.command.mode is CommandMode.NONE
+    f.start(t + 0.15)
+    assert f.step(t + 0.2, BOX, 0.9, VehicleTelemetry(), intrinsics=CAM).state is FollowState.ACQUIRING
+
+
+def test_geofence_removes_outward_motion_and_outside_holds_or_aborts() -> None:
+    limits = SafetyLimits(ControlConfig().limits)
+    out = FollowCommand(CommandMode.FOLLOW, vx_body_m_s=5.0, vy_body_m_s=1.0)
+    # 297 m north, facing north: the outward (forward) part shrinks to the margin allowance
+    near = VehicleTelemetry(north_m=297.0, yaw_rad=0.0)
+    cmd, notes = limits.apply(out, near)
+    assert cmd.vx_body_m_s == pytest.approx(8.0 * 3.0 / 5.0) and cmd.vy_body_m_s == pytest.approx(1.0)
+    assert "geofence" in notes[0]
+    # facing east at the same place: forward is tangential (kept), the 'right' (south) is inward (kept)
+    cmd, _ = limits.apply(out, replace(near, yaw_rad=math.pi / 2))
+    assert (cmd.vx_body_m_s, cmd.vy_body_m_s) == pytest.approx((5.0, 1.0))
+    at_fence = VehicleTelemetry(north_m=300.0)
+    cmd, _ = limits.apply(out, at_fence)
+    assert cmd.vx_body_m_s == pytest.approx(0.0, abs=1e-12)
+    inward = FollowCommand(CommandMode.FOLLOW, vx_body_m_s=-3.0)
+    assert limits.apply(inward, at_fence)[0].vx_body_m_s == -3.0
+
+    f, t = engaged()
+    outside = VehicleTelemetry(north_m=310.0)
+    step = f.step(t + 0.05, BOX, 0.9, outside, intrinsics=CAM)
+    assert step.command.mode is CommandMode.HOLD and "outside geofence" in step.command.reason
+    cfg = ControlConfig()
+    cfg.limits.geofence_action = "abort"
+    f, t = engaged(cfg)
+    step = f.step(t + 0.05, BOX, 0.9, outside, intrinsics=CAM)
+    assert step.state is FollowState.ABORTED and "outside geofence" in step.transitions[-1].reason
+
+
+def test_height_band_blocks_descent_below_min_and_climb_above_max() -> None:
+    limits = SafetyLimits(ControlConfig().limits)
+    down = FollowCommand(CommandMode.FOLLOW, vz_body_m_s=2.0)
+    up = FollowCommand(CommandMode.FOLLOW, vz_body_m_s=-2.0)
+    assert limits.apply(down, VehicleTelemetry(height_agl_m=2.0))[0].vz_body_m_s == 0.0
+    assert limits.apply(down, VehicleTelemetry(height_agl_m=5.5))[0].vz_body_m_s == pytest.approx(2.0 * 2.5 / 5.0)
+    assert limits.apply(up, VehicleTelemetry(height_agl_m=2.0))[0].vz_body_m_s == -2.0
+    assert limits.apply(up, VehicleTelemetry(height_agl_m=100.0))[0].vz_body_m_s == 0.0
+    nan_cmd = FollowCommand(CommandMode.FOLLOW, vx_body_m_s=math.nan)
+    assert limits.apply(nan_cmd, VehicleTelemetry())[0].mode is CommandMode.HOLD
+
+
+def test_gimbal_stops_at_its_pitch_limit() -> None:
+    f, t = engaged()
+    low_box = (300.0, 440.0, 20.0, 30.0)  # target far below centre: gimbal wants to pitch down
+    at_limit = VehicleTelemetry(gimbal_pitch_rad=math.radians(-90))
+    for i in range(30):
+        step = f.step(t + 0.05 * (i + 1), low_box, 0.9, at_limit, intrinsics=CAM)
+        if step.state is FollowState.FOLLOWING:
+            assert step.command.gimbal_pitch_rate_rad_s == 0.0
+            assert step.command.gimbal_pitch_rad == pytest.approx(math.radians(-90))
+
+
+def test_lost_yaw_search_is_bounded_and_finishes() -> None:
+    cfg = ControlConfig()
+    cfg.state_machine.search_enabled = True
+    cfg.state_machine.search_max_angle_deg = 30.0
+    f, t = engaged(cfg)
+    yaw = 0.0
+    offsets = []
+    rates = []
+    for _ in range(int(20 / 0.05)):
+        t += 0.05
+        step = f.step(t, None, 0.0, VehicleTelemetry(yaw_rad=yaw), intrinsics=CAM)
+        if step.state is FollowState.LOST:
+            assert step.command.mode is CommandMode.HOLD and step.command.vx_body_m_s == 0.0
+            rates.append(step.command.yaw_rate_rad_s)
+            offsets.append(yaw)
+        yaw += step.command.yaw_rate_rad_s * 0.05  # the vehicle follows the yaw rate exactly
+    assert max(offsets) == pytest.approx(math.radians(30), abs=math.radians(2))
+    assert min(offsets) == pytest.approx(math.radians(-30), abs=math.radians(2))
+    assert max(abs(r) for r in rates) <= math.radians(15.0) + 1e-12
+    assert rates[-1] == 0.0 and abs(offsets[-1]) < math.radians(3)  # back near the heading at loss, stopped
+
+
+def test_long_step_gap_restarts_with_a_soft_start() -> None:
+    f, t = engaged()
+    right_box = (560.0, 180.0, 40.0, 100.0)
+    for i in range(60):
+        t += 0.05
+        step = f.step(t, right_box, 0.9, VehicleTelemetry(), intrinsics=CAM)
+    assert step.command.yaw_rate_rad_s > 0.3
+    step = f.step(t + 1.0, right_box, 0.9, VehicleTelemetry(), intrinsics=CAM)
+    assert step.command.yaw_rate_rad_s == 0.0 and any("soft restart" in n for n in step.limit_notes)
+
+
+def test_prior_box_and_idle() -> None:
+    f = Follower()
+    assert f.prior_box(0.0) is None
+    step = f.step(0.0, BOX, 0.9, VehicleTelemetry(), intrinsics=CAM)
+    assert step.state is FollowState.IDLE and step.command.mode is CommandMode.NONE
+    f, t = engaged()
+    assert f.prior_box(t + 0.1) == pytest.approx(f.filter.predict_box(t + 0.1))
+    stop = f.stop(t + 0.1)
+    assert stop.to_state is FollowState.IDLE and f.step(t + 0.2, BOX, 0.9, VehicleTelemetry(), intrinsics=CAM).command.mode is CommandMode.NONE
