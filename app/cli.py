@@ -17,6 +17,7 @@ from tracker.errors import TrackerError
 
 #: Subcommand modules, imported lazily so ``sglafollow --help`` stays fast.
 COMMAND_MODULES: tuple[str, ...] = (
+    "app.commands.mock_autopilot",
     "app.commands.config",
     "app.commands.track",
     "app.commands.model_info",

@@ -46,13 +46,19 @@ def test_constant_velocity_target_with_noise_converges() -> None:
     assert f._kf.x.shape == (8, 1)  # column vectors throughout (filterpy 2.0.0 pitfall)
 
 
-def test_single_outlier_is_gated_and_does_not_move_the_estimate() -> None:
-    rng = np.random.default_rng(2)
+def warmed_up(rng, frames: int) -> tuple[BoxKalmanFilter, float]:
+    """A filter fed ``frames`` noisy truth boxes at 30 Hz; returns it and the next frame time (s)."""
     f = BoxKalmanFilter()
     t = 0.0
-    for _ in range(60):
+    for _ in range(frames):
         f.step(t, noisy(rng, truth(t), 1.0), 0.9)
         t += 1 / 30
+    return f, t
+
+
+def test_single_outlier_is_gated_and_does_not_move_the_estimate() -> None:
+    rng = np.random.default_rng(2)
+    f, t = warmed_up(rng, 60)
     before = f.predict_box(t)
     outlier = (truth(t)[0] + 150.0, truth(t)[1] - 120.0, 60.0, 90.0)
     result = f.step(t, outlier, 0.9)
@@ -84,12 +90,7 @@ def test_dropped_frames_and_uneven_dt_are_handled() -> None:
 
 
 def test_coasting_reports_time_and_growing_uncertainty() -> None:
-    rng = np.random.default_rng(4)
-    f = BoxKalmanFilter()
-    t = 0.0
-    for _ in range(30):
-        f.step(t, noisy(rng, truth(t), 1.0), 0.9)
-        t += 1 / 30
+    f, t = warmed_up(np.random.default_rng(4), 30)
     last = t - 1 / 30
     stds = []
     for _ in range(40):

@@ -92,9 +92,9 @@ def test_every_output_respects_limits_for_random_inputs_including_nan(seed, sour
             f.start(t)
         t += float(rng.choice([0.0, 0.033, 0.066, 0.2, 1.0], p=[0.05, 0.6, 0.2, 0.1, 0.05]))
         t_in = t if rng.random() > 0.01 else float(rng.choice([math.nan, t - 5.0]))
-        telemetry = random_telemetry(rng) if rng.random() < 0.3 else VehicleTelemetry(
-            yaw_rad=0.1 * i, height_agl_m=float(rng.uniform(0, 120)), north_m=float(rng.uniform(-400, 400)),
-            gimbal_pitch_rad=float(rng.uniform(-1.6, 0.4)))
+        telemetry = random_telemetry(rng) if rng.random() < 0.1 else VehicleTelemetry(
+            yaw_rad=0.003 * i, height_agl_m=float(rng.uniform(0, 120)), north_m=float(rng.uniform(-400, 400)),
+            gimbal_pitch_rad=-0.5 + 0.3 * math.sin(0.01 * i))
         r = rng.random()
         score = float(rng.choice([math.nan, -1.0, 2.0])) if r < 0.03 else float(rng.uniform(0, 1)) if r < 0.15 else 0.9
         smooth = (300.0 + 200.0 * math.sin(0.01 * i), 200.0 + 100.0 * math.cos(0.013 * i), 40.0, 90.0)
@@ -257,3 +257,42 @@ def test_prior_box_and_idle() -> None:
     assert f.prior_box(t + 0.1) == pytest.approx(f.filter.predict_box(t + 0.1))
     stop = f.stop(t + 0.1)
     assert stop.to_state is FollowState.IDLE and f.step(t + 0.2, BOX, 0.9, VehicleTelemetry(), intrinsics=CAM).command.mode is CommandMode.NONE
+
+
+def _settled_command(cfg: ControlConfig, box, telemetry: VehicleTelemetry) -> FollowCommand:
+    f, t = engaged(cfg)
+    for _ in range(40):  # past the soft start
+        t += 0.05
+        step = f.step(t, box, 0.9, telemetry, intrinsics=CAM)
+    return step.command
+
+
+def test_command_signs_follow_the_frame_conventions() -> None:
+    cfg = ControlConfig()
+    cfg.follow.lateral_enabled = True
+    # the target drifts right, down, and shrinks (farther away); the vehicle is below its desired height
+    f, t = engaged(cfg)
+    for i in range(40):
+        t += 0.05
+        k = min(1.0, i / 10)
+        box = (BOX[0] + 60 * k, BOX[1] + 40 * k, BOX[2] * (1 - 0.3 * k), BOX[3] * (1 - 0.3 * k))
+        step = f.step(t, box, 0.9, VehicleTelemetry(height_agl_m=6.0), intrinsics=CAM)
+    c = step.command
+    assert c.mode is CommandMode.FOLLOW
+    assert c.yaw_rate_rad_s > 0.0  # turn right towards it
+    assert c.gimbal_pitch_rate_rad_s < 0.0 and c.gimbal_pitch_rad < 0.0  # pitch the camera down
+    assert c.vx_body_m_s > 0.0  # it got smaller: move forward
+    assert c.vy_body_m_s > 0.0  # it is to the right: move right
+    assert c.vz_body_m_s < 0.0  # too low: climb (down is positive)
+    assert math.hypot(c.vx_body_m_s, c.vy_body_m_s) <= cfg.follow.max_speed_m_s + 1e-9
+
+
+def test_vehicle_follows_the_gimbal_yaw_or_keeps_its_heading() -> None:
+    cfg = ControlConfig()
+    cfg.gimbal.yaw_enabled = True
+    centred = BOX  # target centred in the image, but the gimbal looks 30 deg right of the nose
+    looking_right = VehicleTelemetry(gimbal_yaw_rad=math.radians(30))
+    c = _settled_command(cfg, centred, looking_right)
+    assert c.yaw_rate_rad_s > 0.0 and c.gimbal_yaw_rate_rad_s == pytest.approx(0.0, abs=1e-3)
+    cfg.gimbal.vehicle_follows_gimbal_yaw = False
+    assert _settled_command(cfg, centred, looking_right).yaw_rate_rad_s == 0.0

@@ -1,0 +1,249 @@
+"""The one configuration of the follow logic: filter, controllers, limits and state machine.
+
+Each key is declared with :func:`control.params.param` (unit, allowed range, meaning). Angles are
+written in degrees only in keys whose name ends in ``_deg`` / ``_deg_s`` / ``_deg_s2``; the
+``*_rad`` properties give the radians the code uses. Load a file with
+:func:`control.config_io.load_config`; print the defaults with ``sglafollow config --defaults``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from control.params import param, section
+
+
+@dataclass
+class PidGains:
+    """Gains of one PID block (units depend on the loop; see the parent table)."""
+
+    kp: float = param(1.0, "{out} per {err}", "Proportional gain.", ge=0.0)
+    ki: float = param(0.0, "{out} per ({err} s)", "Integral gain (0 disables the integrator).", ge=0.0)
+    kd: float = param(0.0, "{out} per ({err}/s)", "Derivative gain, applied to the filtered rate of the measurement.", ge=0.0)
+    derivative_filter_tau_s: float = param(
+        0.2, "s", "Time constant of the first-order low-pass on the derivative term.", gt=0.0, le=10.0
+    )
+
+
+@dataclass
+class FilterConfig:
+    """Kalman filter over the target box in image pixels (state: centre, size and their rates)."""
+
+    center_accel_std_px_s2: float = param(
+        120.0, "px/s^2", "Process noise: std of the box centre's white acceleration.", gt=0.0
+    )
+    size_accel_std_px_s2: float = param(
+        30.0, "px/s^2", "Process noise: std of the box width/height white acceleration.", gt=0.0
+    )
+    measurement_std_px: float = param(
+        4.0, "px", "Measurement noise std of a box coordinate at tracker score 1 (grows as 1/score).", gt=0.0
+    )
+    score_floor: float = param(
+        0.1, "-", "Lowest score used when scaling measurement noise (noise std <= measurement_std_px / score_floor).",
+        gt=0.0, le=1.0,
+    )
+    initial_velocity_std_px_s: float = param(
+        150.0, "px/s", "Initial std of the centre/size rates when the filter starts on a first box.", gt=0.0
+    )
+    gate_mahalanobis_sq: float = param(
+        18.5, "-", "Gate: a measurement whose squared Mahalanobis distance exceeds this is rejected "
+        "(4 degrees of freedom; 18.5 is the 99.9% chi-square point).", gt=0.0,
+    )
+    rotation_compensation: bool = param(
+        True, "-", "Shift the predicted box by the camera's own rotation (vehicle yaw, gimbal pitch/yaw) between frames."
+    )
+
+
+@dataclass
+class CameraConfig:
+    """Pinhole camera model used when the caller does not pass intrinsics."""
+
+    hfov_deg: float = param(80.0, "deg", "Horizontal field of view.", gt=1.0, lt=179.0)
+    vfov_deg: float = param(
+        0.0, "deg", "Vertical field of view; 0 derives it from hfov_deg and the image size (square pixels).",
+        ge=0.0, lt=179.0,
+    )
+
+
+class _AngularLoopRadians:
+    """Radian views of the ``deadband_deg`` and ``max_accel_deg_s2`` keys of an angular loop."""
+
+    deadband_deg: float
+    max_accel_deg_s2: float
+
+    @property
+    def deadband_rad(self) -> float:
+        return math.radians(self.deadband_deg)
+
+    @property
+    def max_accel_rad_s2(self) -> float:
+        return math.radians(self.max_accel_deg_s2)
+
+
+@dataclass
+class YawConfig(_AngularLoopRadians):
+    """Vehicle yaw-rate loop: turns the vehicle so the target sits on the camera's vertical centre line."""
+
+    enabled: bool = param(True, "-", "Command a yaw rate (false: yaw rate stays 0).")
+    pid: PidGains = section(
+        lambda: PidGains(kp=1.2, ki=0.0, kd=0.08, derivative_filter_tau_s=0.15),
+        "Yaw PID gains (error: horizontal bearing of the target, rad; output: yaw rate, rad/s).",
+        err="rad", out="rad/s",
+    )
+    deadband_deg: float = param(0.5, "deg", "Bearing errors smaller than this are treated as zero.", ge=0.0, le=20.0)
+    max_accel_deg_s2: float = param(120.0, "deg/s^2", "Slew limit of the yaw-rate command.", gt=0.0)
+
+
+@dataclass
+class GimbalConfig(_AngularLoopRadians):
+    """Gimbal pitch (and optional yaw) loop that keeps the target centred in the image."""
+
+    pitch_enabled: bool = param(True, "-", "The gimbal pitch is commanded.")
+    yaw_enabled: bool = param(False, "-", "The gimbal has a yaw axis that is commanded.")
+    vehicle_follows_gimbal_yaw: bool = param(
+        True, "-", "With gimbal yaw: true = the vehicle turns to bring the gimbal's yaw relative to the body back "
+        "to zero (the vehicle follows the gimbal); false = the vehicle keeps its heading.",
+    )
+    mode: str = param(
+        "rate", "-", "Which gimbal command the app sends: 'rate' (angular rates) or 'angle' (absolute angles).",
+        choices=("rate", "angle"),
+    )
+    pid: PidGains = section(
+        lambda: PidGains(kp=2.0, ki=0.0, kd=0.05, derivative_filter_tau_s=0.1),
+        "Gimbal PID gains (error: angular error of the target in the image, rad; output: gimbal rate, rad/s).",
+        err="rad", out="rad/s",
+    )
+    deadband_deg: float = param(0.3, "deg", "Angular errors smaller than this are treated as zero.", ge=0.0, le=20.0)
+    max_accel_deg_s2: float = param(360.0, "deg/s^2", "Slew limit of the gimbal rate command.", gt=0.0)
+
+
+@dataclass
+class FollowConfig:
+    """Forward (and optional lateral) velocity loop holding a follow distance to the target."""
+
+    distance_source: str = param(
+        "box_size", "-", "Distance estimate: 'box_size' (apparent box size against the size at engagement, "
+        "assumed to be desired_distance_m) or 'ground_plane' (camera ray and height above flat ground).",
+        choices=("box_size", "ground_plane"),
+    )
+    desired_distance_m: float = param(10.0, "m", "Follow distance to hold (horizontal for ground_plane).", gt=0.5)
+    max_speed_m_s: float = param(5.0, "m/s", "Largest forward/lateral speed the follow loop asks for.", gt=0.0)
+    forward_pid: PidGains = section(
+        lambda: PidGains(kp=0.5, ki=0.1, kd=0.05, derivative_filter_tau_s=0.3),
+        "Forward PID gains (error: distance minus desired distance, m; output: forward speed, m/s).",
+        err="m", out="m/s",
+    )
+    lateral_enabled: bool = param(False, "-", "Also command a sideways speed that centres the target laterally.")
+    lateral_pid: PidGains = section(
+        lambda: PidGains(kp=0.4, ki=0.0, kd=0.0, derivative_filter_tau_s=0.3),
+        "Lateral PID gains (error: target's lateral offset, m, right positive; output: right speed, m/s).",
+        err="m", out="m/s",
+    )
+    deadband_m: float = param(0.3, "m", "Distance/offset errors smaller than this are treated as zero.", ge=0.0)
+    max_accel_m_s2: float = param(1.5, "m/s^2", "Slew limit of the forward/lateral speed command.", gt=0.0)
+    min_ground_ray_deg: float = param(
+        3.0, "deg", "ground_plane: the camera ray must point at least this far below the horizon.", gt=0.0, lt=90.0
+    )
+
+    @property
+    def min_ground_ray_rad(self) -> float:
+        return math.radians(self.min_ground_ray_deg)
+
+
+@dataclass
+class HeightConfig:
+    """Height-above-ground loop (vertical speed, NED down positive in the command)."""
+
+    enabled: bool = param(True, "-", "Command a vertical speed that holds desired_height_m.")
+    desired_height_m: float = param(10.0, "m", "Height above ground to hold while following.", gt=0.0)
+    pid: PidGains = section(
+        lambda: PidGains(kp=0.6, ki=0.02, kd=0.0, derivative_filter_tau_s=0.3),
+        "Height PID gains (error: desired minus measured height, m; output: climb speed, m/s).",
+        err="m", out="m/s",
+    )
+    deadband_m: float = param(0.2, "m", "Height errors smaller than this are treated as zero.", ge=0.0)
+    max_accel_m_s2: float = param(1.0, "m/s^2", "Slew limit of the vertical speed command.", gt=0.0)
+
+
+@dataclass
+class LimitsConfig:
+    """Safety envelope applied to every command after the controllers (hard clamps and geofence)."""
+
+    max_horizontal_speed_m_s: float = param(8.0, "m/s", "Largest horizontal speed (norm of forward and right).", gt=0.0)
+    max_vertical_speed_m_s: float = param(2.0, "m/s", "Largest climb or descent speed.", gt=0.0)
+    max_yaw_rate_deg_s: float = param(60.0, "deg/s", "Largest vehicle yaw rate.", gt=0.0, le=360.0)
+    min_height_m: float = param(3.0, "m", "Lowest height above ground: no descent below it.", ge=0.0)
+    max_height_m: float = param(100.0, "m", "Highest height above ground: no climb above it.", gt=0.0)
+    max_distance_from_home_m: float = param(
+        300.0, "m", "Geofence radius around home (horizontal): no motion further out.", gt=0.0
+    )
+    boundary_margin_m: float = param(
+        5.0, "m", "Within this distance of a height or geofence boundary the speed towards it shrinks linearly to 0.",
+        ge=0.0,
+    )
+    geofence_action: str = param(
+        "hold", "-", "Outside the geofence: 'hold' (brake and hold until back inside) or 'abort' (stop following).",
+        choices=("hold", "abort"),
+    )
+    gimbal_pitch_min_deg: float = param(-90.0, "deg", "Lowest gimbal pitch relative to the body (negative = down).", ge=-180.0, le=180.0)
+    gimbal_pitch_max_deg: float = param(20.0, "deg", "Highest gimbal pitch relative to the body.", ge=-180.0, le=180.0)
+    gimbal_yaw_min_deg: float = param(-160.0, "deg", "Lowest gimbal yaw relative to the body (negative = left).", ge=-180.0, le=180.0)
+    gimbal_yaw_max_deg: float = param(160.0, "deg", "Highest gimbal yaw relative to the body.", ge=-180.0, le=180.0)
+    gimbal_max_rate_deg_s: float = param(90.0, "deg/s", "Largest gimbal pitch or yaw rate.", gt=0.0)
+
+    @property
+    def max_yaw_rate_rad_s(self) -> float:
+        return math.radians(self.max_yaw_rate_deg_s)
+
+    @property
+    def gimbal_max_rate_rad_s(self) -> float:
+        return math.radians(self.gimbal_max_rate_deg_s)
+
+
+@dataclass
+class StateMachineConfig:
+    """Follow state machine thresholds and times (states: idle, acquiring, following, coasting, lost, aborted)."""
+
+    acquire_frames: int = param(5, "frames", "Consecutive confident frames needed to start following.", ge=1, le=1000)
+    acquire_min_score: float = param(0.5, "-", "Tracker score a frame needs to count as confident while acquiring.", gt=0.0, le=1.0)
+    track_min_score: float = param(
+        0.3, "-", "While following, a frame below this score counts as a miss (target not seen).", gt=0.0, le=1.0
+    )
+    acquire_timeout_s: float = param(10.0, "s", "Acquiring without a lock for this long goes to lost.", gt=0.0)
+    coast_timeout_s: float = param(
+        2.0, "s", "Coasting (predicting, slowing down linearly to a stop) lasts at most this long, then lost.", gt=0.0
+    )
+    soft_start_s: float = param(
+        1.0, "s", "After follow engages, every command limit ramps linearly from 0 to full over this time.", ge=0.0
+    )
+    max_step_gap_s: float = param(
+        0.5, "s", "A gap between two control steps longer than this restarts the controllers with a soft start.",
+        gt=0.0,
+    )
+    search_enabled: bool = param(False, "-", "When lost, sweep the yaw (bounded) to look for the target.")
+    search_max_angle_deg: float = param(
+        90.0, "deg", "Lost yaw search sweeps at most this far either side of the heading at loss.", gt=0.0, le=180.0
+    )
+    search_yaw_rate_deg_s: float = param(15.0, "deg/s", "Yaw rate of the lost search sweep.", gt=0.0)
+
+    @property
+    def search_max_angle_rad(self) -> float:
+        return math.radians(self.search_max_angle_deg)
+
+    @property
+    def search_yaw_rate_rad_s(self) -> float:
+        return math.radians(self.search_yaw_rate_deg_s)
+
+
+@dataclass
+class ControlConfig:
+    """Top level: one table per concern."""
+
+    filter: FilterConfig = section(FilterConfig, "Box Kalman filter.")
+    camera: CameraConfig = section(CameraConfig, "Camera model.")
+    yaw: YawConfig = section(YawConfig, "Vehicle yaw-rate loop.")
+    gimbal: GimbalConfig = section(GimbalConfig, "Gimbal loop.")
+    follow: FollowConfig = section(FollowConfig, "Follow distance loop (forward/lateral speed).")
+    height: HeightConfig = section(HeightConfig, "Height loop.")
+    limits: LimitsConfig = section(LimitsConfig, "Safety limits and geofence.")
+    state_machine: StateMachineConfig = section(StateMachineConfig, "Follow state machine.")

@@ -1,0 +1,262 @@
+"""Load, validate and print :class:`control.config.ControlConfig` (TOML or YAML).
+
+- :func:`load_config` reads a ``.toml`` / ``.yaml`` / ``.yml`` file; every problem (unknown key, wrong
+  type, out-of-range value, inconsistent pair) is reported in one :class:`ConfigError` whose lines read
+  ``<file>: <dotted.key>: <problem>``.
+- :func:`config_to_toml` writes a configuration as TOML (values via ``tomli_w``) with a comment per key
+  giving unit, range and meaning; the output loads back to an equal configuration.
+- :func:`markdown_key_table` renders the key reference used in ``docs/control.md``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import sys
+import typing
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterator, Mapping
+
+import tomli_w
+import yaml
+
+from control.config import ControlConfig
+from control.errors import ConfigError
+from control.params import ParamSpec
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10 fallback
+    import tomli as tomllib
+
+
+@dataclass(frozen=True)
+class KeyInfo:
+    """One leaf key of a configuration: dotted name, Python type, spec, value and resolved unit."""
+
+    key: str
+    type: type
+    spec: ParamSpec
+    value: Any
+    unit: str
+
+
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _sections(cls: type) -> Iterator[tuple[dataclasses.Field, type]]:
+    hints = _hints(cls)
+    for f in dataclasses.fields(cls):
+        yield f, hints[f.name]
+
+
+def iter_keys(cfg: Any, prefix: str = "", units: Mapping[str, str] | None = None) -> Iterator[KeyInfo]:
+    """Every leaf key of a config dataclass instance, depth first, in declaration order."""
+    for f, ftype in _sections(type(cfg)):
+        value = getattr(cfg, f.name)
+        name = prefix + f.name
+        if "section" in f.metadata:
+            yield from iter_keys(value, name + ".", f.metadata.get("units") or units)
+            continue
+        spec: ParamSpec = f.metadata["param"]
+        unit = spec.unit.format(**units) if units else spec.unit
+        yield KeyInfo(name, ftype, spec, value, unit)
+
+
+# --------------------------------------------------------------------------------------------- load
+
+
+def load_config(path: str | Path) -> ControlConfig:
+    """Read and validate a configuration file (``.toml``, ``.yaml`` or ``.yml``).
+
+    Keys left out keep their defaults. Raises :class:`ConfigError` naming the file for a missing or
+    unreadable file, a syntax error, or any invalid key or value.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".toml", ".yaml", ".yml"):
+        raise ConfigError(f"{path}: unsupported configuration file type '{path.suffix}' (use .toml, .yaml or .yml)")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: configuration file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read configuration file ({exc})") from None
+    try:
+        data = tomllib.loads(text) if suffix == ".toml" else yaml.safe_load(text)
+    except (tomllib.TOMLDecodeError, yaml.YAMLError) as exc:
+        detail = " ".join(str(exc).split())
+        raise ConfigError(f"{path}: not valid {'TOML' if suffix == '.toml' else 'YAML'}: {detail}") from None
+    if data is None:  # an empty YAML file
+        data = {}
+    return config_from_dict(data, source=str(path))
+
+
+def config_from_dict(data: Any, source: str = "<config>") -> ControlConfig:
+    """Build a validated :class:`ControlConfig` from nested mappings (as parsed from TOML/YAML)."""
+    errors: list[str] = []
+    cfg = _build(ControlConfig(), data, "", errors)
+    errors.extend(_check_values(cfg, cross_checks=not errors))
+    if errors:
+        raise ConfigError("\n".join(f"{source}: {e}" for e in errors))
+    return cfg
+
+
+def validate_config(cfg: ControlConfig, source: str = "<config>") -> ControlConfig:
+    """Check types, ranges and cross-key rules of an in-memory configuration; returns it unchanged."""
+    errors = _check_values(cfg)
+    if errors:
+        raise ConfigError("\n".join(f"{source}: {e}" for e in errors))
+    return cfg
+
+
+def _build(default: Any, data: Any, prefix: str, errors: list[str]) -> Any:
+    """``default`` (a config dataclass instance) with the keys of ``data`` replaced, recursively."""
+    cls = type(default)
+    where = prefix.rstrip(".") or "top level"
+    if not isinstance(data, Mapping):
+        errors.append(f"{where}: expected a table of keys, got {_show(data)}")
+        return default
+    known = {f.name: (f, t) for f, t in _sections(cls)}
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        name = f"{prefix}{key}"
+        if key not in known:
+            hint = difflib.get_close_matches(str(key), list(known), n=1)
+            extra = f" (did you mean '{prefix}{hint[0]}'?)" if hint else f" (known keys here: {', '.join(known)})"
+            errors.append(f"{name}: unknown key{extra}")
+            continue
+        f, ftype = known[key]
+        if "section" in f.metadata:
+            kwargs[key] = _build(getattr(default, key), value, name + ".", errors)
+        else:
+            converted = _convert(value, ftype)
+            if converted is _BAD:
+                errors.append(f"{name}: {_show(value)} has the wrong type (expected {_type_name(ftype)})")
+            else:
+                kwargs[key] = converted
+    return dataclasses.replace(default, **kwargs)
+
+
+_BAD = object()
+
+
+def _convert(value: Any, ftype: type) -> Any:
+    if ftype is bool:
+        return value if isinstance(value, bool) else _BAD
+    if isinstance(value, bool):
+        return _BAD
+    if ftype is int:
+        return value if isinstance(value, int) else _BAD
+    if ftype is float:
+        return float(value) if isinstance(value, (int, float)) else _BAD
+    if ftype is str:
+        return value if isinstance(value, str) else _BAD
+    return _BAD
+
+
+def _type_name(ftype: type) -> str:
+    return {bool: "true or false", int: "an integer", float: "a number", str: "a string"}.get(ftype, str(ftype))
+
+
+def _show(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return repr(value)
+    if isinstance(value, (int, float)):
+        return f"{value:g}" if isinstance(value, float) else str(value)
+    return type(value).__name__ if isinstance(value, (dict, list)) else repr(value)
+
+
+def _check_values(cfg: ControlConfig, cross_checks: bool = True) -> list[str]:
+    errors = []
+    for info in iter_keys(cfg):
+        if _convert(info.value, info.type) is _BAD:
+            errors.append(f"{info.key}: {_show(info.value)} has the wrong type (expected {_type_name(info.type)})")
+        elif info.type is not bool and info.spec.violates(info.value):
+            errors.append(f"{info.key}: {_show(info.value)} is out of range (must be {info.spec.range_text()})")
+    if errors or not cross_checks:
+        return errors
+    lim, sm = cfg.limits, cfg.state_machine
+    pairs = [
+        ("limits.min_height_m", lim.min_height_m, "limits.max_height_m", lim.max_height_m),
+        ("limits.gimbal_pitch_min_deg", lim.gimbal_pitch_min_deg, "limits.gimbal_pitch_max_deg", lim.gimbal_pitch_max_deg),
+        ("limits.gimbal_yaw_min_deg", lim.gimbal_yaw_min_deg, "limits.gimbal_yaw_max_deg", lim.gimbal_yaw_max_deg),
+    ]
+    for lo_key, lo, hi_key, hi in pairs:
+        if not lo < hi:
+            errors.append(f"{lo_key}: {_show(lo)} must be below {hi_key} ({_show(hi)})")
+    if sm.track_min_score > sm.acquire_min_score:
+        errors.append(
+            f"state_machine.track_min_score: {_show(sm.track_min_score)} must not exceed "
+            f"state_machine.acquire_min_score ({_show(sm.acquire_min_score)})"
+        )
+    if cfg.height.enabled and not lim.min_height_m <= cfg.height.desired_height_m <= lim.max_height_m:
+        errors.append(
+            f"height.desired_height_m: {_show(cfg.height.desired_height_m)} is outside "
+            f"limits.min_height_m..limits.max_height_m ({_show(lim.min_height_m)}..{_show(lim.max_height_m)})"
+        )
+    if cfg.follow.max_speed_m_s > lim.max_horizontal_speed_m_s:
+        errors.append(
+            f"follow.max_speed_m_s: {_show(cfg.follow.max_speed_m_s)} exceeds "
+            f"limits.max_horizontal_speed_m_s ({_show(lim.max_horizontal_speed_m_s)})"
+        )
+    return errors
+
+
+# --------------------------------------------------------------------------------------------- print
+
+
+def config_to_dict(cfg: Any) -> dict[str, Any]:
+    """Nested plain dict of a config dataclass (tables as dicts)."""
+    return dataclasses.asdict(cfg)
+
+
+def config_to_toml(cfg: ControlConfig, *, annotate: bool = True) -> str:
+    """TOML text of ``cfg``; with ``annotate`` each key gets a comment (unit, range, meaning) and keys that
+    differ from the defaults say so. The text loads back (:func:`config_from_dict`) to an equal config."""
+    defaults = {info.key: info.value for info in iter_keys(ControlConfig())}
+    lines: list[str] = []
+    _emit_table(cfg, "", None, lines, defaults, annotate)
+    return "\n".join(lines).strip() + "\n"
+
+
+def _emit_table(obj: Any, prefix: str, units: Mapping[str, str] | None, lines: list[str],
+                defaults: Mapping[str, Any], annotate: bool) -> None:
+    nested = []
+    for f, _ in _sections(type(obj)):
+        value = getattr(obj, f.name)
+        key = prefix + f.name
+        if "section" in f.metadata:
+            nested.append((f, value, key))
+            continue
+        spec: ParamSpec = f.metadata["param"]
+        if annotate:
+            unit = spec.unit.format(**units) if units else spec.unit
+            note = "" if defaults.get(key) == value else f" [default: {tomli_w.dumps({'x': defaults[key]})[4:].strip()}]"
+            lines.append(f"# {spec.doc} Unit: {unit}. Allowed: {_allowed(spec, type(value))}.{note}")
+        lines.append(tomli_w.dumps({f.name: value}).strip())
+    for f, value, key in nested:
+        lines.append("")
+        if annotate:
+            lines.append(f"# {f.metadata['section']}")
+        lines.append(f"[{key}]")
+        _emit_table(value, key + ".", f.metadata.get("units") or units, lines, defaults, annotate)
+
+
+def _allowed(spec: ParamSpec, ftype: type) -> str:
+    return "true or false" if ftype is bool else spec.range_text()
+
+
+def markdown_key_table(cfg: ControlConfig | None = None) -> str:
+    """A Markdown table of every key: key, unit, default, allowed range, meaning."""
+    cfg = cfg or ControlConfig()
+    rows = ["| key | unit | default | allowed | meaning |", "| --- | --- | --- | --- | --- |"]
+    for info in iter_keys(cfg):
+        default = tomli_w.dumps({"x": info.value})[4:].strip()
+        rows.append(
+            f"| `{info.key}` | {info.unit} | `{default}` | {_allowed(info.spec, info.type)} | {info.spec.doc} |"
+        )
+    return "\n".join(rows) + "\n"

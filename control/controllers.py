@@ -1,0 +1,220 @@
+"""Follow controllers: target geometry, yaw rate, gimbal, forward/lateral speed and height.
+
+Conventions: angles in radians; ``azimuth_rad`` is the target's horizontal angle in the image (right
+positive), ``elevation_rad`` its vertical angle (down positive, camera frame y down). Speeds in the
+body frame FRD in m/s; vertical speed down positive (NED). Yaw rate positive = turn right. Gimbal pitch
+positive up, yaw positive right, relative to the body. Every controller takes ``dt_s`` (seconds since
+its previous update) and a ``scale`` (0..1, soft start / coasting) that multiplies its output limit.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from control.boxes import BoxXYWH, xywh_to_cxcywh
+from control.camera_model import CameraIntrinsics, camera_ray_ned, ground_intersection_ned
+from control.config import ControlConfig
+from control.pid import PidController, clamp
+from control.telemetry import VehicleTelemetry
+
+
+@dataclass(frozen=True)
+class TargetGeometry:
+    """Where the target is relative to the vehicle, from one (filtered) box.
+
+    Attributes:
+        azimuth_rad: horizontal angle of the box centre from the optical axis (rad, right positive).
+        elevation_rad: vertical angle of the box centre from the optical axis (rad, down positive).
+        bearing_body_rad: horizontal bearing of the target from the body x axis (rad, right positive).
+        distance_m: estimated distance (m; horizontal for ground_plane), ``None`` when unavailable.
+        forward_m, right_m: target offset in the yaw-aligned horizontal body frame (m), or ``None``.
+        note: why the distance is unavailable (empty when it is).
+    """
+
+    azimuth_rad: float
+    elevation_rad: float
+    bearing_body_rad: float
+    distance_m: float | None
+    forward_m: float | None
+    right_m: float | None
+    note: str = ""
+
+
+class DistanceEstimator:
+    """Distance to the target from the box size (against the size at engagement) or the ground plane.
+
+    ``box_size``: ``d = desired_distance_m * s_ref / s`` with ``s = sqrt(w * h)`` (pixels) and ``s_ref``
+    the size when follow engaged (the user engages at about the desired distance, so engaging causes
+    no forward transient). ``ground_plane``: the ray through the box's bottom centre (the target's
+    foot point) is intersected with flat ground ``height_agl_m`` below the camera.
+    """
+
+    def __init__(self, config: ControlConfig) -> None:
+        self.config = config
+        self.reference_size_px: float | None = None
+
+    def engage(self, box_xywh: BoxXYWH) -> None:
+        """Record the box size (pixels) at engagement as the reference of ``box_size``."""
+        self.reference_size_px = math.sqrt(box_xywh[2] * box_xywh[3])
+
+    def estimate(self, box_xywh: BoxXYWH, intrinsics: CameraIntrinsics, telemetry: VehicleTelemetry) -> TargetGeometry:
+        """Target geometry for ``box_xywh`` (pixels) seen with ``intrinsics`` from ``telemetry``."""
+        cx, cy, w, h = xywh_to_cxcywh(box_xywh)
+        az, el = intrinsics.pixel_to_angles(cx, cy)
+        bearing = telemetry.gimbal_yaw_rad + az
+        follow = self.config.follow
+        if follow.distance_source == "ground_plane":
+            ray = camera_ray_ned(intrinsics, cx, box_xywh[1] + h, telemetry.roll_rad, telemetry.pitch_rad,
+                                 telemetry.yaw_rad, telemetry.gimbal_pitch_rad, telemetry.gimbal_yaw_rad)
+            offset = ground_intersection_ned(ray, telemetry.height_agl_m, follow.min_ground_ray_rad)
+            if offset is None:
+                return TargetGeometry(az, el, bearing, None, None, None,
+                                      "ground_plane: target ray not below the horizon")
+            c, s = math.cos(telemetry.yaw_rad), math.sin(telemetry.yaw_rad)
+            forward = offset[0] * c + offset[1] * s
+            right = -offset[0] * s + offset[1] * c
+            return TargetGeometry(az, el, math.atan2(right, forward), math.hypot(forward, right), forward, right)
+        if self.reference_size_px is None:
+            return TargetGeometry(az, el, bearing, None, None, None, "box_size: no reference size (not engaged)")
+        distance = follow.desired_distance_m * self.reference_size_px / math.sqrt(w * h)
+        return TargetGeometry(az, el, bearing, distance, distance * math.cos(bearing), distance * math.sin(bearing))
+
+
+class YawRateController:
+    """Yaw rate (rad/s) from the target's horizontal bearing relative to the body (rad): turn towards it.
+
+    ``yaw_rate = PID(bearing)`` with deadband, slew limit ``yaw.max_accel_deg_s2`` and limit
+    ``limits.max_yaw_rate_deg_s``.
+    """
+
+    def __init__(self, config: ControlConfig) -> None:
+        y = config.yaw
+        self.enabled = y.enabled and not (config.gimbal.yaw_enabled and not config.gimbal.vehicle_follows_gimbal_yaw)
+        self.pid = PidController(y.pid, config.limits.max_yaw_rate_rad_s, deadband=y.deadband_rad,
+                                 max_output_rate=y.max_accel_rad_s2)
+
+    def reset(self) -> None:
+        self.pid.reset()
+
+    def update(self, bearing_body_rad: float, dt_s: float, scale: float = 1.0) -> float:
+        """Yaw rate (rad/s, positive right) for a target ``bearing_body_rad`` right of the nose."""
+        if not self.enabled:
+            return 0.0
+        return -self.pid.update(0.0, bearing_body_rad, dt_s, self.pid.output_limit * scale)
+
+
+@dataclass(frozen=True)
+class GimbalOutput:
+    """Gimbal command: rates (rad/s) and the matching angle setpoints relative to the body (rad)."""
+
+    pitch_rate_rad_s: float
+    yaw_rate_rad_s: float
+    pitch_rad: float
+    yaw_rad: float
+
+
+class GimbalController:
+    """Gimbal pitch (and yaw) rate from the target's angular error in the image.
+
+    ``pitch_rate = -PID(elevation)`` (target below centre -> pitch down), ``yaw_rate = PID(azimuth)``;
+    rates limited to ``limits.gimbal_max_rate_deg_s`` and set to 0 when they would push past an angle
+    limit; the angle setpoint is ``current + rate * dt`` clamped to the angle limits.
+    """
+
+    def __init__(self, config: ControlConfig) -> None:
+        g, lim = config.gimbal, config.limits
+        self.config = config
+        kwargs = dict(deadband=g.deadband_rad, max_output_rate=g.max_accel_rad_s2)
+        self.pitch_pid = PidController(g.pid, lim.gimbal_max_rate_rad_s, **kwargs)
+        self.yaw_pid = PidController(g.pid, lim.gimbal_max_rate_rad_s, **kwargs)
+        self.pitch_range_rad = (math.radians(lim.gimbal_pitch_min_deg), math.radians(lim.gimbal_pitch_max_deg))
+        self.yaw_range_rad = (math.radians(lim.gimbal_yaw_min_deg), math.radians(lim.gimbal_yaw_max_deg))
+
+    def reset(self) -> None:
+        self.pitch_pid.reset()
+        self.yaw_pid.reset()
+
+    def update(self, azimuth_rad: float, elevation_rad: float, gimbal_pitch_rad: float, gimbal_yaw_rad: float,
+               dt_s: float, scale: float = 1.0) -> GimbalOutput:
+        """Rates and angle setpoints for the current gimbal angles (rad, relative to the body)."""
+        g = self.config.gimbal
+        pitch_rate = yaw_rate = 0.0
+        if g.pitch_enabled:
+            pitch_rate = self.pitch_pid.update(0.0, elevation_rad, dt_s, self.pitch_pid.output_limit * scale)
+            pitch_rate = _stop_at_limit(pitch_rate, gimbal_pitch_rad, self.pitch_range_rad)
+        if g.yaw_enabled:
+            yaw_rate = -self.yaw_pid.update(0.0, azimuth_rad, dt_s, self.yaw_pid.output_limit * scale)
+            yaw_rate = _stop_at_limit(yaw_rate, gimbal_yaw_rad, self.yaw_range_rad)
+        return GimbalOutput(
+            pitch_rate, yaw_rate,
+            clamp(gimbal_pitch_rad + pitch_rate * dt_s, *self.pitch_range_rad),
+            clamp(gimbal_yaw_rad + yaw_rate * dt_s, *self.yaw_range_rad),
+        )
+
+
+def _stop_at_limit(rate: float, angle: float, angle_range: tuple[float, float]) -> float:
+    lo, hi = angle_range
+    if (angle <= lo and rate < 0.0) or (angle >= hi and rate > 0.0):
+        return 0.0
+    return rate
+
+
+class SpeedController:
+    """Forward and lateral speed (m/s, body FRD) holding ``follow.desired_distance_m``.
+
+    ``vx = PID(distance - desired) * max(0, cos(bearing))`` (no running forward at a target beside
+    the vehicle); with ``follow.lateral_enabled`` also ``vy = PID(right offset)``. The norm of
+    ``(vx, vy)`` is limited to ``follow.max_speed_m_s``; slew ``follow.max_accel_m_s2``.
+    """
+
+    def __init__(self, config: ControlConfig) -> None:
+        f = config.follow
+        self.config = config
+        kwargs = dict(deadband=f.deadband_m, max_output_rate=f.max_accel_m_s2)
+        self.forward_pid = PidController(f.forward_pid, f.max_speed_m_s, **kwargs)
+        self.lateral_pid = PidController(f.lateral_pid, f.max_speed_m_s, **kwargs)
+
+    def reset(self) -> None:
+        self.forward_pid.reset()
+        self.lateral_pid.reset()
+
+    def update(self, geometry: TargetGeometry, dt_s: float, scale: float = 1.0) -> tuple[float, float]:
+        """``(vx_body_m_s, vy_body_m_s)``; ``(0, 0)`` when the distance is unknown."""
+        if geometry.distance_m is None or geometry.right_m is None:
+            self.reset()
+            return 0.0, 0.0
+        desired = self.config.follow.desired_distance_m
+        limit = self.forward_pid.output_limit * scale
+        vx = -self.forward_pid.update(desired, geometry.distance_m, dt_s, limit)
+        vx *= max(0.0, math.cos(geometry.bearing_body_rad))
+        vy = 0.0
+        if self.config.follow.lateral_enabled:
+            vy = -self.lateral_pid.update(0.0, geometry.right_m, dt_s, limit)
+        speed = math.hypot(vx, vy)
+        if speed > limit:  # the norm, not each component, is bounded by follow.max_speed_m_s
+            vx, vy = vx * limit / speed, vy * limit / speed
+        return vx, vy
+
+
+class HeightController:
+    """Vertical speed (m/s, down positive) holding ``height.desired_height_m`` above ground.
+
+    ``climb = PID(desired - height)``, ``vz_down = -climb``; limit ``limits.max_vertical_speed_m_s``,
+    slew ``height.max_accel_m_s2``.
+    """
+
+    def __init__(self, config: ControlConfig) -> None:
+        h = config.height
+        self.config = config
+        self.pid = PidController(h.pid, config.limits.max_vertical_speed_m_s, deadband=h.deadband_m,
+                                 max_output_rate=h.max_accel_m_s2)
+
+    def reset(self) -> None:
+        self.pid.reset()
+
+    def update(self, height_agl_m: float, dt_s: float, scale: float = 1.0) -> float:
+        """Down speed (m/s, NED convention: negative = climb)."""
+        if not self.config.height.enabled:
+            return 0.0
+        climb = self.pid.update(self.config.height.desired_height_m, height_agl_m, dt_s, self.pid.output_limit * scale)
+        return -climb

@@ -1,0 +1,316 @@
+"""The follow logic in one call: :meth:`Follower.step` per camera frame.
+
+Per step: validate inputs -> safety checks (pilot mode, link, camera, geofence) -> box filter
+(predict with camera-rotation compensation, gated update) -> state machine -> controllers for the
+state -> safety limits -> :class:`FollowStep` with the :class:`FollowCommand`. Pure logic: no I/O.
+
+Commands by state: idle/aborted -> ``NONE`` (send nothing); acquiring -> ``HOLD``; following ->
+``FOLLOW``; coasting -> ``FOLLOW`` on the filter's prediction with limits scaled down linearly to 0
+over ``coast_timeout_s``; lost -> ``HOLD`` (optionally with a bounded yaw search). Any NaN/inf in the
+inputs gives a ``HOLD`` with a reason, never a NaN setpoint.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+from control.box_filter import BoxKalmanFilter, FilterUpdate
+from control.boxes import BoxXYWH, box_problem
+from control.camera_model import CameraIntrinsics, wrap_angle_rad
+from control.command import CommandMode, FollowCommand
+from control.config import ControlConfig
+from control.config_io import validate_config
+from control.controllers import (
+    DistanceEstimator,
+    GimbalController,
+    HeightController,
+    SpeedController,
+    TargetGeometry,
+    YawRateController,
+)
+from control.limits import SafetyLimits
+from control.search import YawSearch
+from control.soft_start import SoftStart
+from control.state_machine import ACTIVE_STATES, FollowState, FollowStateMachine, Transition
+from control.telemetry import VehicleTelemetry
+
+
+@dataclass(frozen=True)
+class FollowStep:
+    """Everything one step produced.
+
+    Attributes:
+        t_s: the step's timestamp (s).
+        state: state after the step.
+        command: the (limited) command to send.
+        transitions: state changes in this step (each with its reason).
+        box_xywh: filtered box (pixels), ``None`` without a filter estimate.
+        filter_update: what the filter did with this step's box (``None`` when no filter step ran).
+        coast_time_s: seconds since the last accepted measurement (0 while seen).
+        position_std_px: filter centre std (pixels; grows while coasting), ``nan`` without estimate.
+        geometry: target geometry used by the controllers, if any.
+        limit_notes: what the safety limits changed.
+    """
+
+    t_s: float
+    state: FollowState
+    command: FollowCommand
+    transitions: tuple[Transition, ...]
+    box_xywh: BoxXYWH | None
+    filter_update: FilterUpdate | None
+    coast_time_s: float
+    position_std_px: float
+    geometry: TargetGeometry | None
+    limit_notes: tuple[str, ...] = ()
+
+
+class Follower:
+    """Box filter + state machine + controllers + limits behind one :meth:`step`."""
+
+    def __init__(self, config: ControlConfig | None = None) -> None:
+        self.config = validate_config(config or ControlConfig())
+        cfg = self.config
+        self.filter = BoxKalmanFilter(cfg.filter)
+        self.state_machine = FollowStateMachine(cfg.state_machine)
+        self.distance = DistanceEstimator(cfg)
+        self.yaw = YawRateController(cfg)
+        self.gimbal = GimbalController(cfg)
+        self.speed = SpeedController(cfg)
+        self.height = HeightController(cfg)
+        self.limits = SafetyLimits(cfg.limits)
+        self.soft_start = SoftStart(cfg.state_machine.soft_start_s)
+        self.search = YawSearch(cfg.state_machine.search_max_angle_rad, cfg.state_machine.search_yaw_rate_rad_s,
+                                cfg.yaw.max_accel_rad_s2)
+        self._last_t_s: float | None = None
+        self._last_telemetry: VehicleTelemetry | None = None
+        self._last_bearing_rad = 0.0
+        self._intrinsics_cache: tuple[tuple[int, int], CameraIntrinsics] | None = None
+        self._pending: list[Transition] = []
+
+    # ------------------------------------------------------------------ operator actions
+    @property
+    def state(self) -> FollowState:
+        return self.state_machine.state
+
+    def start(self, t_s: float) -> Transition:
+        """Engage following (the tracker has just been started on a target): go to acquiring."""
+        self.filter.reset()
+        self.search.cancel()
+        transition = self.state_machine.start(t_s)
+        self._pending.append(transition)
+        return transition
+
+    def stop(self, t_s: float, reason: str = "follow stopped by operator") -> Transition | None:
+        """Disengage to idle; the app stops sending setpoints."""
+        transition = self.state_machine.stop(t_s, reason)
+        if transition is not None:
+            self._pending.append(transition)
+        self.filter.reset()
+        self.search.cancel()
+        return transition
+
+    def prior_box(self, t_s: float) -> BoxXYWH | None:
+        """The filter's predicted box ``(x, y, w, h)`` (pixels) at ``t_s`` for the tracker's ``prior_box``."""
+        if not self.filter.initialized or not math.isfinite(t_s):
+            return None
+        return self.filter.predict_box(t_s)
+
+    # ------------------------------------------------------------------ the step
+    def step(
+        self,
+        t_s: float,
+        box_xywh: Sequence[float] | None,
+        score: float,
+        telemetry: VehicleTelemetry,
+        image_size: tuple[int, int] | None = None,
+        intrinsics: CameraIntrinsics | None = None,
+    ) -> FollowStep:
+        """One control step at time ``t_s`` (s).
+
+        Args:
+            box_xywh: the tracker's box ``(x, y, w, h)`` in pixels, or ``None`` when it has none.
+            score: tracker confidence 0..1.
+            telemetry: vehicle snapshot at ``t_s``.
+            image_size: ``(width_px, height_px)``; used with ``camera.hfov_deg`` when ``intrinsics`` is None.
+            intrinsics: camera intrinsics (pixels); preferred over ``image_size``.
+        """
+        transitions = self._pending
+        self._pending = []
+        time_problem = None
+        if not isinstance(t_s, (int, float)) or not math.isfinite(t_s):
+            time_problem = f"invalid timestamp {t_s!r}"
+        elif self._last_t_s is not None and t_s < self._last_t_s:
+            time_problem = f"timestamp went backwards ({t_s:.3f} s < {self._last_t_s:.3f} s)"
+        if time_problem is not None:
+            if self.state not in ACTIVE_STATES:
+                return self._result(t_s, FollowCommand.no_command(f"{self.state.value}: {time_problem}"), transitions)
+            return self._result(t_s, self._hold(time_problem, telemetry), transitions)
+        dt = 0.0 if self._last_t_s is None else t_s - self._last_t_s
+        previous_telemetry = self._last_telemetry
+        self._last_t_s = t_s
+        bad = telemetry.invalid_fields()
+        self._last_telemetry = None if bad else telemetry
+
+        abort_reason = self._abort_reason(telemetry, geofence=not bad)
+        if abort_reason is not None:
+            t = self.state_machine.abort(t_s, abort_reason)
+            if t is not None:
+                transitions.append(t)
+                self.search.cancel()
+        if self.state not in ACTIVE_STATES:
+            reason = transitions[-1].reason if transitions else f"{self.state.value}: not commanding"
+            return self._result(t_s, FollowCommand.no_command(reason), transitions)
+        if bad:
+            return self._result(t_s, self._hold("invalid telemetry: " + ", ".join(bad), None), transitions)
+
+        try:
+            cam = self._intrinsics(image_size, intrinsics)
+        except (ValueError, TypeError, IndexError) as exc:
+            return self._result(t_s, self._hold(f"invalid camera: {exc}", telemetry), transitions)
+
+        update, seen, miss_reason = self._filter_step(t_s, box_xywh, score, telemetry, previous_telemetry, dt, cam)
+        before = self.state
+        sm_transition = self.state_machine.update(t_s, seen, score if math.isfinite(score) else 0.0, miss_reason)
+        if sm_transition is not None:
+            transitions.append(sm_transition)
+            self._on_transition(t_s, before, sm_transition, telemetry)
+
+        gap = dt > self.config.state_machine.max_step_gap_s
+        if gap and self.state in (FollowState.FOLLOWING, FollowState.COASTING):
+            self._engage_controllers(t_s)
+
+        command, geometry = self._command_for_state(t_s, dt if not gap else 0.0, telemetry, cam)
+        scale = 1.0 if self.state is FollowState.LOST else self.soft_start.scale(t_s)
+        command, notes = self.limits.apply(command, telemetry, scale if command.valid else 1.0)
+        if gap:
+            notes.append(f"step gap {dt:.2f} s > {self.config.state_machine.max_step_gap_s:g} s: soft restart")
+        fence = self.limits.geofence_breach(telemetry)
+        if fence is not None and command.valid:
+            command = self._hold(fence, telemetry)
+        if not command.all_finite():  # defensive: never a NaN setpoint
+            command = self._hold("non-finite command replaced by hold", telemetry)
+        return self._result(t_s, command, transitions, update, geometry, notes)
+
+    # ------------------------------------------------------------------ parts
+    def _abort_reason(self, telemetry: VehicleTelemetry, geofence: bool) -> str | None:
+        if not telemetry.pilot_mode_ok:
+            return "pilot took over: flight mode no longer allows follow commands"
+        if not telemetry.link_ok:
+            return "link to the autopilot lost"
+        if not telemetry.camera_ok:
+            return "camera failure: no frames"
+        if geofence and self.config.limits.geofence_action == "abort":
+            return self.limits.geofence_breach(telemetry)
+        return None
+
+    def _intrinsics(self, image_size: tuple[int, int] | None, intrinsics: CameraIntrinsics | None) -> CameraIntrinsics:
+        if intrinsics is not None:
+            return intrinsics
+        if image_size is None:
+            raise ValueError("neither intrinsics nor image_size given")
+        size = (int(image_size[0]), int(image_size[1]))
+        if self._intrinsics_cache is None or self._intrinsics_cache[0] != size:
+            cam = self.config.camera
+            vfov = math.radians(cam.vfov_deg) if cam.vfov_deg > 0.0 else None
+            self._intrinsics_cache = (size, CameraIntrinsics.from_fov(size[0], size[1], math.radians(cam.hfov_deg), vfov))
+        return self._intrinsics_cache[1]
+
+    def _filter_step(self, t_s: float, box_xywh: Sequence[float] | None, score: float, telemetry: VehicleTelemetry,
+                     previous: VehicleTelemetry | None, dt: float,
+                     cam: CameraIntrinsics) -> tuple[FilterUpdate, bool, str]:
+        """Run the filter; returns (update, seen, miss_reason)."""
+        problem = box_problem(box_xywh)
+        if problem is None and not (isinstance(score, (int, float)) and math.isfinite(score)):
+            problem = f"invalid score {score!r}"
+        min_score = self.config.state_machine.track_min_score
+        if problem is None and score < min_score:
+            problem = f"score {score:.2f} below {min_score:g}"
+        measurement = None if problem is not None else tuple(float(v) for v in box_xywh)
+        if self.state is FollowState.LOST and measurement is not None:
+            self.filter.reset()  # a target seen after loss starts a fresh track
+        yaw_rate = pitch_rate = 0.0
+        if previous is not None and dt > 0.0:
+            yaw_rate = wrap_angle_rad((telemetry.yaw_rad + telemetry.gimbal_yaw_rad)
+                                      - (previous.yaw_rad + previous.gimbal_yaw_rad)) / dt
+            pitch_rate = ((telemetry.pitch_rad + telemetry.gimbal_pitch_rad)
+                          - (previous.pitch_rad + previous.gimbal_pitch_rad)) / dt
+        update = self.filter.step(t_s, measurement, float(score) if measurement else 1.0, yaw_rate, pitch_rate, cam)
+        if measurement is not None and not update.accepted:
+            problem = update.reason
+            if self.state is FollowState.ACQUIRING:  # while acquiring the tracker is the authority
+                self.filter.start(t_s, measurement, float(score))
+        return update, update.accepted, problem or "target not seen"
+
+    def _on_transition(self, t_s: float, before: FollowState, transition: Transition, telemetry: VehicleTelemetry) -> None:
+        to = transition.to_state
+        if to is FollowState.FOLLOWING and before is FollowState.ACQUIRING:
+            self.distance.engage(self.filter.box_xywh)
+            self._engage_controllers(t_s)
+        elif to is FollowState.LOST:
+            self.filter.reset()
+            if self.config.state_machine.search_enabled:
+                self.search.begin(telemetry.yaw_rad, self._last_bearing_rad)
+        elif to is FollowState.ACQUIRING:
+            self.search.cancel()
+
+    def _engage_controllers(self, t_s: float) -> None:
+        for controller in (self.yaw, self.gimbal, self.speed, self.height):
+            controller.reset()
+        self.soft_start.engage(t_s)
+
+    def _command_for_state(self, t_s: float, dt: float, telemetry: VehicleTelemetry,
+                           cam: CameraIntrinsics) -> tuple[FollowCommand, TargetGeometry | None]:
+        state = self.state
+        if state is FollowState.LOST:
+            rate = self.search.update(telemetry.yaw_rad, dt)
+            reason = "lost: holding position" + (", yaw search" if rate else "")
+            return self._hold(reason, telemetry, rate), None
+        if state is FollowState.ACQUIRING:
+            return self._hold("acquiring: holding position", telemetry), None
+        # following or coasting
+        scale = 1.0
+        reason = "following"
+        if state is FollowState.COASTING:
+            coast = self.filter.coast_time_s(t_s)
+            scale = max(0.0, 1.0 - coast / self.config.state_machine.coast_timeout_s)
+            reason = f"coasting {coast:.2f} s: slowing down"
+        box = self.filter.box_xywh
+        geometry = self.distance.estimate(box, cam, telemetry)
+        self._last_bearing_rad = geometry.bearing_body_rad
+        yaw_rate = self.yaw.update(geometry.bearing_body_rad, dt, scale)
+        gimbal = self.gimbal.update(geometry.azimuth_rad, geometry.elevation_rad, telemetry.gimbal_pitch_rad,
+                                    telemetry.gimbal_yaw_rad, dt, scale)
+        vx, vy = self.speed.update(geometry, dt, scale)
+        vz = self.height.update(telemetry.height_agl_m, dt, scale)
+        if geometry.note:
+            reason += f" ({geometry.note}; no forward speed)"
+        gimbal_mode = self.config.gimbal.mode if (self.config.gimbal.pitch_enabled or self.config.gimbal.yaw_enabled) else "none"
+        return FollowCommand(
+            CommandMode.FOLLOW, vx, vy, vz, yaw_rate, gimbal_mode,
+            gimbal.pitch_rate_rad_s, gimbal.yaw_rate_rad_s, gimbal.pitch_rad, gimbal.yaw_rad, reason,
+        ), geometry
+
+    def _hold(self, reason: str, telemetry: VehicleTelemetry | None, yaw_rate_rad_s: float = 0.0) -> FollowCommand:
+        gimbal = self.config.gimbal.pitch_enabled or self.config.gimbal.yaw_enabled
+        if telemetry is None or not isinstance(telemetry, VehicleTelemetry) or telemetry.invalid_fields() or not gimbal:
+            return FollowCommand.hold_command(reason, yaw_rate_rad_s=yaw_rate_rad_s)
+        hold = FollowCommand.hold_command(reason, telemetry.gimbal_pitch_rad, telemetry.gimbal_yaw_rad, yaw_rate_rad_s)
+        return self.limits.apply(hold, telemetry)[0]
+
+    def _result(self, t_s: float, command: FollowCommand, transitions: list[Transition],
+                update: FilterUpdate | None = None, geometry: TargetGeometry | None = None,
+                notes: Sequence[str] = ()) -> FollowStep:
+        started = self.filter.initialized
+        return FollowStep(
+            t_s=t_s,
+            state=self.state,
+            command=command,
+            transitions=tuple(transitions),
+            box_xywh=self.filter.box_xywh if started else None,
+            filter_update=update,
+            coast_time_s=self.filter.coast_time_s() if started else 0.0,
+            position_std_px=self.filter.position_std_px if started else float("nan"),
+            geometry=geometry,
+            limit_notes=tuple(notes),
+        )
