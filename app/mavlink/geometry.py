@@ -1,0 +1,44 @@
+"""Angle and rotation helpers. All angles in radians; quaternions are (w, x, y, z), body FRD to NED."""
+from __future__ import annotations
+
+import math
+
+
+def wrap_pi(angle_rad: float) -> float:
+    """Wrap an angle to [-pi, pi) radians."""
+    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def euler_to_quaternion(roll_rad: float, pitch_rad: float, yaw_rad: float) -> tuple[float, float, float, float]:
+    """ZYX (yaw, pitch, roll) Euler angles in radians -> unit quaternion (w, x, y, z)."""
+    cr, sr = math.cos(roll_rad / 2), math.sin(roll_rad / 2)
+    cp, sp = math.cos(pitch_rad / 2), math.sin(pitch_rad / 2)
+    cy, sy = math.cos(yaw_rad / 2), math.sin(yaw_rad / 2)
+    return (
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    )
+
+
+def quaternion_to_euler(q: tuple[float, float, float, float] | list[float]) -> tuple[float, float, float]:
+    """Unit quaternion (w, x, y, z) -> ZYX Euler angles (roll, pitch, yaw) in radians."""
+    w, x, y, z = (float(v) for v in q)
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    sinp = max(-1.0, min(1.0, 2 * (w * y - z * x)))
+    pitch = math.asin(sinp)
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+def body_to_ned_xy(forward: float, right: float, yaw_rad: float) -> tuple[float, float]:
+    """Rotate a horizontal vector from the heading-aligned body frame (forward, right) into (north, east)."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    return c * forward - s * right, s * forward + c * right
+
+
+def ned_to_body_xy(north: float, east: float, yaw_rad: float) -> tuple[float, float]:
+    """Rotate a horizontal (north, east) vector into the heading-aligned body frame (forward, right)."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    return c * north + s * east, -s * north + c * east

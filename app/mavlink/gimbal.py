@@ -1,0 +1,132 @@
+"""Gimbal control: MAVLink gimbal protocol v2 with the legacy MAV_CMD_DO_MOUNT_CONTROL as fallback.
+
+Angles are radians relative to the vehicle body (pitch negative = down, yaw positive = right); rates are
+rad/s. v2: the link takes control with MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE and streams
+GIMBAL_MANAGER_SET_PITCHYAW (angles or rates, NaN for the unused pair). Legacy mounts take angles only
+(in degrees on the wire), so rates are integrated into angle targets.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import time
+from typing import TYPE_CHECKING, Any
+
+from app.mavlink._pymavlink import mav
+from app.mavlink.config import GimbalConfig
+from app.mavlink.errors import LinkError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from app.mavlink.link import AutopilotLink
+
+log = logging.getLogger(__name__)
+_NAN = float("nan")
+
+
+def _clamp(value: float, low: float, high: float) -> float:
+    return max(low, min(high, value))
+
+
+class GimbalControl:
+    """``link.gimbal``: point the camera gimbal through the autopilot (its gimbal manager)."""
+
+    def __init__(self, link: "AutopilotLink", cfg: GimbalConfig) -> None:
+        self._link = link
+        self.cfg = cfg
+        self.protocol: str = "none" if cfg.protocol == "none" else "unknown"
+        self.pitch_limits_rad = (cfg.pitch_min_rad, cfg.pitch_max_rad)
+        self.yaw_limits_rad = (cfg.yaw_min_rad, cfg.yaw_max_rad)
+        self.in_control = False
+        self._legacy_target: tuple[float, float] | None = None
+        self._legacy_time: float | None = None
+
+    def discover(self) -> str:
+        """Choose the protocol (config or discovery) and take control for v2. Returns ``v2``/``legacy``/``none``."""
+        if self.cfg.protocol == "none":
+            self.protocol = "none"
+            return self.protocol
+        info = None
+        if self.cfg.protocol in ("auto", "v2"):
+            info = self._link.request_message("GIMBAL_MANAGER_INFORMATION", timeout_s=self.cfg.discovery_timeout_s)
+        if info is not None:
+            self.protocol = "v2"
+            if all(math.isfinite(v) for v in (info.pitch_min, info.pitch_max)) and info.pitch_min < info.pitch_max:
+                self.pitch_limits_rad = (info.pitch_min, info.pitch_max)
+            if all(math.isfinite(v) for v in (info.yaw_min, info.yaw_max)) and info.yaw_min < info.yaw_max:
+                self.yaw_limits_rad = (info.yaw_min, info.yaw_max)
+            self.take_control()
+        elif self.cfg.protocol == "v2":
+            raise LinkError("gimbal.protocol is v2 but the autopilot did not answer GIMBAL_MANAGER_INFORMATION "
+                            f"within {self.cfg.discovery_timeout_s} s")
+        else:
+            self.protocol = "legacy"
+        log.info("gimbal: using %s protocol", self.protocol)
+        return self.protocol
+
+    def take_control(self) -> None:
+        """v2: become primary controller of the gimbal (MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE, -2 = myself)."""
+        self._link.command(mav.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE, [-2, -2, -1, -1, 0, 0, self.cfg.gimbal_device_id])
+        self.in_control = True
+
+    def release(self) -> None:
+        """v2: give up control (-3 = release); no-op for legacy mounts."""
+        if self.protocol == "v2" and self.in_control:
+            self._link.command(mav.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE,
+                               [-3, -3, -1, -1, 0, 0, self.cfg.gimbal_device_id])
+            self.in_control = False
+
+    def _require(self) -> None:
+        if self.protocol not in ("v2", "legacy"):
+            raise LinkError(f"gimbal: no usable gimbal protocol (state {self.protocol!r}); call discover() first "
+                            "or set gimbal.protocol")
+
+    def set_angles(self, pitch_rad: float, yaw_rad: float) -> tuple[float, float]:
+        """Point at body-relative angles (clamped to the limits). Returns the clamped (pitch, yaw)."""
+        self._require()
+        if not (math.isfinite(pitch_rad) and math.isfinite(yaw_rad)):
+            raise ValueError(f"gimbal angles must be finite, got pitch={pitch_rad!r} yaw={yaw_rad!r}")
+        pitch = _clamp(pitch_rad, *self.pitch_limits_rad)
+        yaw = _clamp(yaw_rad, *self.yaw_limits_rad)
+        if self.protocol == "v2":
+            self._link.send_message(self._link.encoder.gimbal_manager_set_pitchyaw_encode(
+                self._link.cfg.target_system, self._link.cfg.target_component, 0, self.cfg.gimbal_device_id,
+                pitch, yaw, _NAN, _NAN))
+        else:
+            self._mount_control(pitch, yaw)
+        return pitch, yaw
+
+    def set_rates(self, pitch_rate_rad_s: float, yaw_rate_rad_s: float) -> tuple[float, float]:
+        """Move at body-relative rates (clamped). Returns the clamped (pitch_rate, yaw_rate)."""
+        self._require()
+        if not (math.isfinite(pitch_rate_rad_s) and math.isfinite(yaw_rate_rad_s)):
+            raise ValueError(f"gimbal rates must be finite, got {pitch_rate_rad_s!r}, {yaw_rate_rad_s!r}")
+        pr = _clamp(pitch_rate_rad_s, -self.cfg.max_pitch_rate_rad_s, self.cfg.max_pitch_rate_rad_s)
+        yr = _clamp(yaw_rate_rad_s, -self.cfg.max_yaw_rate_rad_s, self.cfg.max_yaw_rate_rad_s)
+        if self.protocol == "v2":
+            self._link.send_message(self._link.encoder.gimbal_manager_set_pitchyaw_encode(
+                self._link.cfg.target_system, self._link.cfg.target_component, 0, self.cfg.gimbal_device_id,
+                _NAN, _NAN, pr, yr))
+            return pr, yr
+        now = time.monotonic()
+        if self._legacy_target is None or self._legacy_time is None:
+            t = self._link.telemetry
+            self._legacy_target = (t.gimbal_pitch_rad or 0.0, t.gimbal_yaw_rad or 0.0)
+            dt = 0.0
+        else:
+            dt = min(now - self._legacy_time, 0.2)
+        self._legacy_time = now
+        pitch = _clamp(self._legacy_target[0] + pr * dt, *self.pitch_limits_rad)
+        yaw = _clamp(self._legacy_target[1] + yr * dt, *self.yaw_limits_rad)
+        self._mount_control(pitch, yaw)
+        return pr, yr
+
+    def _mount_control(self, pitch_rad: float, yaw_rad: float) -> None:
+        self._legacy_target = (pitch_rad, yaw_rad)
+        self._link.command_no_wait(mav.MAV_CMD_DO_MOUNT_CONTROL,
+                                   [math.degrees(pitch_rad), 0.0, math.degrees(yaw_rad), 0, 0, 0,
+                                    mav.MAV_MOUNT_MODE_MAVLINK_TARGETING])
+
+    def status(self) -> dict[str, Any]:
+        """Protocol, control and limits, for logs."""
+        return {"protocol": self.protocol, "in_control": self.in_control, "pitch_limits_rad": self.pitch_limits_rad,
+                "yaw_limits_rad": self.yaw_limits_rad}

@@ -1,0 +1,122 @@
+"""The telemetry snapshot the link keeps from the autopilot's messages.
+
+Frames and units: attitude in radians (roll, pitch, yaw from north, clockwise positive); local
+position/velocity NED in metres and m/s; global position in degrees and metres AMSL; relative altitude in
+metres above home (up positive); gimbal pitch/yaw in radians relative to the vehicle body. Every group
+has the companion computer's receive time (``time.monotonic()`` seconds) in a ``*_time_s`` field,
+``None`` until the first message of that group arrived.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+from typing import Any
+
+from app.mavlink._pymavlink import mav
+from app.mavlink.geometry import quaternion_to_euler
+from app.mavlink.modes import AutopilotKind, decode_heartbeat
+
+LANDED_STATE_NAMES = {0: "UNDEFINED", 1: "ON_GROUND", 2: "IN_AIR", 3: "TAKEOFF", 4: "LANDING"}
+
+
+@dataclass(frozen=True)
+class Telemetry:
+    """Immutable snapshot of the vehicle's state as last reported (see module docstring for units)."""
+
+    snapshot_time_s: float = 0.0
+    autopilot: AutopilotKind | None = None
+    vehicle_type: int | None = None
+    mode: str = "UNKNOWN"
+    custom_mode: int | None = None
+    armed: bool = False
+    system_status: int | None = None
+    heartbeat_time_s: float | None = None
+    roll_rad: float | None = None
+    pitch_rad: float | None = None
+    yaw_rad: float | None = None
+    yaw_rate_rad_s: float | None = None
+    attitude_time_s: float | None = None
+    position_ned_m: tuple[float, float, float] | None = None
+    velocity_ned_m_s: tuple[float, float, float] | None = None
+    local_position_time_s: float | None = None
+    lat_deg: float | None = None
+    lon_deg: float | None = None
+    alt_amsl_m: float | None = None
+    relative_alt_m: float | None = None
+    heading_rad: float | None = None
+    global_position_time_s: float | None = None
+    home_lat_deg: float | None = None
+    home_lon_deg: float | None = None
+    home_alt_amsl_m: float | None = None
+    home_time_s: float | None = None
+    landed_state: int | None = None
+    extended_state_time_s: float | None = None
+    gps_fix_type: int | None = None
+    gps_satellites: int | None = None
+    gps_time_s: float | None = None
+    sensors_health: int | None = None
+    battery_remaining_pct: int | None = None
+    sys_status_time_s: float | None = None
+    gimbal_pitch_rad: float | None = None
+    gimbal_yaw_rad: float | None = None
+    gimbal_source: str | None = None
+    gimbal_time_s: float | None = None
+    flight_sw_version: int | None = None
+
+    @property
+    def heartbeat_age_s(self) -> float:
+        """Seconds between the last autopilot HEARTBEAT and this snapshot (``inf`` if none yet)."""
+        if self.heartbeat_time_s is None:
+            return math.inf
+        return max(0.0, self.snapshot_time_s - self.heartbeat_time_s)
+
+    @property
+    def landed_state_name(self) -> str:
+        """MAV_LANDED_STATE name, ``UNKNOWN`` before the first EXTENDED_SYS_STATE."""
+        return "UNKNOWN" if self.landed_state is None else LANDED_STATE_NAMES.get(self.landed_state, "UNKNOWN")
+
+
+def update_telemetry(t: Telemetry, msg: Any, now_s: float | None = None) -> Telemetry | None:
+    """A new snapshot with ``msg`` (from the autopilot) applied, or ``None`` if the message is not telemetry."""
+    now = time.monotonic() if now_s is None else now_s
+    kind = msg.get_type()
+    if kind == "HEARTBEAT":
+        hb = decode_heartbeat(msg)
+        return replace(t, autopilot=hb.kind, vehicle_type=hb.vehicle_type, mode=hb.mode, custom_mode=hb.custom_mode,
+                       armed=hb.armed, system_status=hb.system_status, heartbeat_time_s=now)
+    if kind == "ATTITUDE":
+        return replace(t, roll_rad=msg.roll, pitch_rad=msg.pitch, yaw_rad=msg.yaw, yaw_rate_rad_s=msg.yawspeed,
+                       attitude_time_s=now)
+    if kind == "ATTITUDE_QUATERNION" and (t.attitude_time_s is None or now - t.attitude_time_s > 0.5):
+        roll, pitch, yaw = quaternion_to_euler((msg.q1, msg.q2, msg.q3, msg.q4))
+        return replace(t, roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw, yaw_rate_rad_s=msg.yawspeed,
+                       attitude_time_s=now)
+    if kind == "LOCAL_POSITION_NED":
+        return replace(t, position_ned_m=(msg.x, msg.y, msg.z), velocity_ned_m_s=(msg.vx, msg.vy, msg.vz),
+                       local_position_time_s=now)
+    if kind == "GLOBAL_POSITION_INT":
+        heading = None if msg.hdg == 65535 else math.radians(msg.hdg / 100.0)
+        return replace(t, lat_deg=msg.lat / 1e7, lon_deg=msg.lon / 1e7, alt_amsl_m=msg.alt / 1000.0,
+                       relative_alt_m=msg.relative_alt / 1000.0, heading_rad=heading, global_position_time_s=now)
+    if kind == "HOME_POSITION":
+        return replace(t, home_lat_deg=msg.latitude / 1e7, home_lon_deg=msg.longitude / 1e7,
+                       home_alt_amsl_m=msg.altitude / 1000.0, home_time_s=now)
+    if kind == "EXTENDED_SYS_STATE":
+        return replace(t, landed_state=msg.landed_state, extended_state_time_s=now)
+    if kind == "GPS_RAW_INT":
+        return replace(t, gps_fix_type=msg.fix_type, gps_satellites=msg.satellites_visible, gps_time_s=now)
+    if kind == "SYS_STATUS":
+        return replace(t, sensors_health=msg.onboard_control_sensors_health,
+                       battery_remaining_pct=msg.battery_remaining, sys_status_time_s=now)
+    if kind == "GIMBAL_DEVICE_ATTITUDE_STATUS":
+        _, pitch, yaw = quaternion_to_euler(msg.q)
+        if msg.flags & mav.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME and t.yaw_rad is not None:
+            yaw = math.atan2(math.sin(yaw - t.yaw_rad), math.cos(yaw - t.yaw_rad))
+        return replace(t, gimbal_pitch_rad=pitch, gimbal_yaw_rad=yaw, gimbal_source="v2", gimbal_time_s=now)
+    if kind == "MOUNT_STATUS" and (t.gimbal_source != "v2" or t.gimbal_time_s is None or now - t.gimbal_time_s > 1.0):
+        return replace(t, gimbal_pitch_rad=math.radians(msg.pointing_a / 100.0),
+                       gimbal_yaw_rad=math.radians(msg.pointing_c / 100.0), gimbal_source="mount", gimbal_time_s=now)
+    if kind == "AUTOPILOT_VERSION":
+        return replace(t, flight_sw_version=msg.flight_sw_version)
+    return None

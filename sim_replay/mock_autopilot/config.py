@@ -1,0 +1,120 @@
+"""Configuration of the mocked autopilot. Times are *simulated* seconds unless the name says ``real``."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from app.errors import UserError
+
+PERSONALITIES = ("ardupilot", "px4")
+
+#: Telemetry the mock streams by default (message name -> rate in simulated Hz). A ground station or the
+#: app may change any of them with MAV_CMD_SET_MESSAGE_INTERVAL.
+DEFAULT_TELEMETRY_RATES_HZ: dict[str, float] = {
+    "HEARTBEAT": 1.0,
+    "ATTITUDE": 10.0,
+    "ATTITUDE_QUATERNION": 10.0,
+    "LOCAL_POSITION_NED": 10.0,
+    "GLOBAL_POSITION_INT": 5.0,
+    "HOME_POSITION": 0.5,
+    "SYS_STATUS": 1.0,
+    "GPS_RAW_INT": 2.0,
+    "EXTENDED_SYS_STATE": 2.0,
+    "GIMBAL_DEVICE_ATTITUDE_STATUS": 5.0,
+    "GIMBAL_MANAGER_STATUS": 1.0,
+    "MOUNT_STATUS": 5.0,
+}
+
+
+@dataclass
+class DynamicsConfig:
+    """Multirotor model: first-order velocity tracking with time constant and acceleration limit."""
+
+    velocity_time_constant_s: float = 0.5
+    max_horizontal_accel_m_s2: float = 4.0
+    max_vertical_accel_m_s2: float = 3.0
+    yaw_rate_time_constant_s: float = 0.2
+    max_horizontal_speed_m_s: float = 12.0
+    max_vertical_speed_m_s: float = 4.0
+    max_yaw_rate_rad_s: float = 3.0
+    takeoff_speed_m_s: float = 1.5
+    land_speed_m_s: float = 0.7
+    default_takeoff_alt_m: float = 2.5
+
+
+@dataclass
+class GimbalModelConfig:
+    """Simulated gimbal. ``protocol``: ``v2`` (gimbal manager + DO_MOUNT_CONTROL), ``legacy`` (only
+    DO_MOUNT_CONTROL and MOUNT_STATUS) or ``none``. Angles relative to the vehicle body, radians."""
+
+    protocol: str = "v2"
+    pitch_min_rad: float = -math.pi / 2
+    pitch_max_rad: float = math.radians(30.0)
+    yaw_min_rad: float = -math.pi
+    yaw_max_rad: float = math.pi
+    max_rate_rad_s: float = math.radians(90.0)
+
+
+@dataclass
+class FaultConfig:
+    """Faults to inject. Times are simulated seconds since start; ``None`` disables the fault."""
+
+    packet_loss: float = 0.0
+    latency_s: float = 0.0
+    link_cut_at_s: float | None = None
+    link_restore_at_s: float | None = None
+    pilot_mode_change_at_s: float | None = None
+    pilot_mode: str | None = None
+    gps_loss_at_s: float | None = None
+    gps_restore_at_s: float | None = None
+    seed: int = 0
+
+
+@dataclass
+class MockConfig:
+    """The mocked autopilot: personality, identity, listen URLs, rates, setpoint rules, faults."""
+
+    personality: str = "ardupilot"
+    listen: tuple[str, ...] = ("udpin:127.0.0.1:14550",)
+    system_id: int = 1
+    component_id: int = 1
+    speedup: float = 1.0
+    telemetry_rates_hz: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_TELEMETRY_RATES_HZ))
+    home_lat_deg: float | None = None
+    home_lon_deg: float | None = None
+    home_alt_amsl_m: float | None = None
+    guid_timeout_s: float = 3.0
+    com_of_loss_t_s: float = 1.0
+    com_obl_rc_act: int = 0
+    start_armed_in_air_alt_m: float | None = None
+    start_mode: str | None = None
+    require_gps_to_arm: bool = True
+    signing_key: bytes | None = None
+    accept_unsigned: bool = False
+    dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
+    gimbal: GimbalModelConfig = field(default_factory=GimbalModelConfig)
+    faults: FaultConfig = field(default_factory=FaultConfig)
+
+    def __post_init__(self) -> None:
+        if self.personality not in PERSONALITIES:
+            raise UserError(f"mock autopilot: personality {self.personality!r} must be one of {PERSONALITIES}")
+        if isinstance(self.listen, str):
+            self.listen = (self.listen,)
+        if not self.listen:
+            raise UserError("mock autopilot: listen must name at least one URL")
+        for url in self.listen:
+            if not isinstance(url, str) or not url.split(":", 1)[0] in ("udpin", "udpout", "udp", "tcpin", "tcp"):
+                raise UserError(f"mock autopilot: listen URL {url!r} must start with udpin:, udpout:, tcpin: or tcp:")
+        if not (isinstance(self.speedup, (int, float)) and math.isfinite(self.speedup) and 0 < self.speedup <= 100):
+            raise UserError(f"mock autopilot: speedup {self.speedup!r} must be a number in (0, 100]")
+        for name, rate in self.telemetry_rates_hz.items():
+            if name not in DEFAULT_TELEMETRY_RATES_HZ or not isinstance(rate, (int, float)) or rate < 0:
+                raise UserError(f"mock autopilot: telemetry_rates_hz.{name} = {rate!r}: unknown message or rate < 0")
+        if self.gimbal.protocol not in ("v2", "legacy", "none"):
+            raise UserError(f"mock autopilot: gimbal.protocol {self.gimbal.protocol!r} must be v2, legacy or none")
+        if not 0.0 <= self.faults.packet_loss < 1.0:
+            raise UserError(f"mock autopilot: faults.packet_loss {self.faults.packet_loss!r} must be in [0, 1)")
+        if self.faults.latency_s < 0:
+            raise UserError(f"mock autopilot: faults.latency_s {self.faults.latency_s!r} must be >= 0")
+        if self.signing_key is not None and len(self.signing_key) != 32:
+            raise UserError("mock autopilot: signing_key must be exactly 32 bytes")

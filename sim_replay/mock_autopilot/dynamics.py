@@ -1,0 +1,154 @@
+"""Multirotor and gimbal models of the mock autopilot.
+
+Frames: local NED with the origin at home (z = 0 is the ground, altitude is -z); velocities in m/s NED;
+yaw in radians from north, clockwise positive. Gimbal angles are relative to the vehicle body, radians.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from app.mavlink.geometry import ned_to_body_xy, wrap_pi
+from sim_replay.mock_autopilot.config import DynamicsConfig, GimbalModelConfig
+
+GRAVITY_M_S2 = 9.80665
+
+
+def _clamp(value: float, low: float, high: float) -> float:
+    return max(low, min(high, value))
+
+
+@dataclass
+class VehicleState:
+    """Kinematic state in local NED (metres, m/s, radians)."""
+
+    position_ned_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    velocity_ned_m_s: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    yaw_rad: float = 0.0
+    yaw_rate_rad_s: float = 0.0
+    roll_rad: float = 0.0
+    pitch_rad: float = 0.0
+    on_ground: bool = True
+
+    @property
+    def altitude_m(self) -> float:
+        """Height above home in metres (up positive)."""
+        return -self.position_ned_m[2]
+
+
+class MultirotorModel:
+    """First-order velocity tracking with an acceleration limit, yaw-rate lag and ground contact.
+
+    ``step`` moves toward ``target_velocity_ned_m_s`` / ``target_yaw_rate_rad_s``; when ``armed`` is
+    False the vehicle cannot leave the ground. Roll and pitch are the tilt that would produce the
+    horizontal acceleration (small-angle multirotor approximation).
+    """
+
+    def __init__(self, cfg: DynamicsConfig, state: VehicleState | None = None) -> None:
+        self.cfg = cfg
+        self.state = state or VehicleState()
+        self.target_velocity_ned_m_s = [0.0, 0.0, 0.0]
+        self.target_yaw_rate_rad_s = 0.0
+
+    def set_target(self, velocity_ned_m_s: tuple[float, float, float], yaw_rate_rad_s: float) -> None:
+        """Set the velocity (NED, m/s) and yaw rate (rad/s) to track; clamped to the airframe limits."""
+        vn, ve, vd = velocity_ned_m_s
+        h = math.hypot(vn, ve)
+        if h > self.cfg.max_horizontal_speed_m_s:
+            scale = self.cfg.max_horizontal_speed_m_s / h
+            vn, ve = vn * scale, ve * scale
+        vd = _clamp(vd, -self.cfg.max_vertical_speed_m_s, self.cfg.max_vertical_speed_m_s)
+        self.target_velocity_ned_m_s = [vn, ve, vd]
+        self.target_yaw_rate_rad_s = _clamp(yaw_rate_rad_s, -self.cfg.max_yaw_rate_rad_s, self.cfg.max_yaw_rate_rad_s)
+
+    def step(self, dt_s: float, armed: bool) -> None:
+        """Advance the model by ``dt_s`` simulated seconds (sub-stepped at most 20 ms)."""
+        while dt_s > 1e-9:
+            h = min(dt_s, 0.02)
+            self._substep(h, armed)
+            dt_s -= h
+
+    def _substep(self, dt: float, armed: bool) -> None:
+        s, c = self.state, self.cfg
+        v = s.velocity_ned_m_s
+        tv = list(self.target_velocity_ned_m_s)
+        if not armed:
+            tv = [0.0, 0.0, max(tv[2], 0.0)]
+        tau = max(c.velocity_time_constant_s, dt)
+        an, ae, ad = ((tv[i] - v[i]) / tau for i in range(3))
+        ah = math.hypot(an, ae)
+        if ah > c.max_horizontal_accel_m_s2:
+            an, ae = an * c.max_horizontal_accel_m_s2 / ah, ae * c.max_horizontal_accel_m_s2 / ah
+        ad = _clamp(ad, -c.max_vertical_accel_m_s2, c.max_vertical_accel_m_s2)
+        v[0] += an * dt
+        v[1] += ae * dt
+        v[2] += ad * dt
+        tau_yaw = max(c.yaw_rate_time_constant_s, dt)
+        target_rate = self.target_yaw_rate_rad_s if armed and not s.on_ground else 0.0
+        s.yaw_rate_rad_s += (target_rate - s.yaw_rate_rad_s) * dt / tau_yaw
+        s.yaw_rad = wrap_pi(s.yaw_rad + s.yaw_rate_rad_s * dt)
+        for i in range(3):
+            s.position_ned_m[i] += v[i] * dt
+        if s.position_ned_m[2] >= 0.0:  # ground contact
+            s.position_ned_m[2] = 0.0
+            if v[2] > 0.0:
+                v[2] = 0.0
+            s.on_ground = True
+        elif s.position_ned_m[2] < -0.05:
+            s.on_ground = False
+        if s.on_ground and (not armed or v[2] >= 0.0):
+            v[0] = v[1] = 0.0
+            s.yaw_rate_rad_s = 0.0
+            an = ae = 0.0
+        fwd, right = ned_to_body_xy(an, ae, s.yaw_rad)
+        s.pitch_rad = -math.atan2(fwd, GRAVITY_M_S2)
+        s.roll_rad = math.atan2(right, GRAVITY_M_S2)
+
+
+@dataclass
+class GimbalState:
+    """Gimbal attitude relative to the vehicle body (radians) and its current rates (rad/s)."""
+
+    pitch_rad: float = 0.0
+    yaw_rad: float = 0.0
+    pitch_rate_rad_s: float = 0.0
+    yaw_rate_rad_s: float = 0.0
+
+
+class GimbalModel:
+    """Two-axis gimbal: follows an angle target or a rate target, with rate and angle limits."""
+
+    def __init__(self, cfg: GimbalModelConfig) -> None:
+        self.cfg = cfg
+        self.state = GimbalState()
+        self._angle_target: tuple[float, float] | None = (0.0, 0.0)
+        self._rate_target: tuple[float, float] = (0.0, 0.0)
+
+    def set_angles(self, pitch_rad: float, yaw_rad: float) -> None:
+        """Point at body-relative angles (clamped to the gimbal's limits)."""
+        self._angle_target = (_clamp(pitch_rad, self.cfg.pitch_min_rad, self.cfg.pitch_max_rad),
+                              _clamp(wrap_pi(yaw_rad), self.cfg.yaw_min_rad, self.cfg.yaw_max_rad))
+
+    def set_rates(self, pitch_rate_rad_s: float, yaw_rate_rad_s: float) -> None:
+        """Move at the given rates (clamped to the rate limit) until the next command."""
+        lim = self.cfg.max_rate_rad_s
+        self._angle_target = None
+        self._rate_target = (_clamp(pitch_rate_rad_s, -lim, lim), _clamp(yaw_rate_rad_s, -lim, lim))
+
+    def step(self, dt_s: float) -> None:
+        """Advance by ``dt_s`` simulated seconds."""
+        s, c = self.state, self.cfg
+        lim = c.max_rate_rad_s
+        if self._angle_target is not None:
+            dp = self._angle_target[0] - s.pitch_rad
+            dy = wrap_pi(self._angle_target[1] - s.yaw_rad)
+            rp = _clamp(dp / max(dt_s, 1e-6), -lim, lim) if dt_s > 0 else 0.0
+            ry = _clamp(dy / max(dt_s, 1e-6), -lim, lim) if dt_s > 0 else 0.0
+        else:
+            rp, ry = self._rate_target
+        new_pitch = _clamp(s.pitch_rad + rp * dt_s, c.pitch_min_rad, c.pitch_max_rad)
+        new_yaw = _clamp(s.yaw_rad + ry * dt_s, c.yaw_min_rad, c.yaw_max_rad)
+        if dt_s > 0:
+            s.pitch_rate_rad_s = (new_pitch - s.pitch_rad) / dt_s
+            s.yaw_rate_rad_s = (new_yaw - s.yaw_rad) / dt_s
+        s.pitch_rad, s.yaw_rad = new_pitch, new_yaw
