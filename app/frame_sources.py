@@ -23,11 +23,15 @@ IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
 
 @dataclass(frozen=True)
 class Frame:
-    """One frame: ``index`` (0-based), ``timestamp_s`` (seconds since the first frame), ``image`` (RGB)."""
+    """One frame: ``index`` (0-based), ``timestamp_s`` (capture time, seconds; since the first frame for
+    files, simulated seconds in a simulation), ``image`` (H x W x 3 uint8 RGB), ``capture_monotonic_s``
+    (``time.monotonic()`` when it was captured, for latency) and ``truth`` (simulation ground truth or None)."""
 
     index: int
     timestamp_s: float
     image: np.ndarray
+    capture_monotonic_s: Optional[float] = None
+    truth: Optional[dict] = None
 
 
 class FrameSource:

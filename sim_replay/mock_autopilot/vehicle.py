@@ -54,15 +54,39 @@ class ReceivedSetpoint:
 
 
 class SimClock:
-    """Simulated time: real elapsed time multiplied by ``speedup``."""
+    """Simulated time: real elapsed time multiplied by ``speedup``.
+
+    A harness that must not fall behind the simulation (the closed-loop replay) can *pace* it: after
+    :meth:`hold_at` the simulated time never passes the given instant; it waits there until the barrier is
+    moved on, then continues from it (no jump). Unpaced, the clock free-runs as before.
+    """
 
     def __init__(self, speedup: float) -> None:
         self.speedup = speedup
-        self._start = time.monotonic()
+        self._base_real = time.monotonic()
+        self._base_sim = 0.0
+        self._barrier_s: float | None = None
+        self._lock = threading.Lock()
 
     def now_s(self) -> float:
         """Simulated seconds since start."""
-        return (time.monotonic() - self._start) * self.speedup
+        with self._lock:
+            return self._now_locked()
+
+    def _now_locked(self) -> float:
+        t = self._base_sim + (time.monotonic() - self._base_real) * self.speedup
+        if self._barrier_s is not None and t >= self._barrier_s:
+            # Re-base at the barrier so that time resumes from it when the barrier moves.
+            self._base_sim, self._base_real = self._barrier_s, time.monotonic()
+            return self._barrier_s
+        return t
+
+    def hold_at(self, sim_time_s: float | None) -> None:
+        """Let simulated time run up to ``sim_time_s`` and wait there (``None``: free-running again)."""
+        with self._lock:
+            now = self._now_locked()
+            self._base_sim, self._base_real = now, time.monotonic()
+            self._barrier_s = None if sim_time_s is None else max(float(sim_time_s), now)
 
 
 class MockAutopilot:
@@ -167,6 +191,11 @@ class MockAutopilot:
         self.stop()
 
     # ------------------------------------------------------------------ inspection / manual faults
+    def run_until(self, sim_time_s: float | None) -> None:
+        """Pace the simulation: let it run (at ``speedup``) up to ``sim_time_s`` and wait there; ``None``
+        lets it free-run. Used by the closed-loop replay so the vehicle never outruns the app's loop."""
+        self.clock.hold_at(sim_time_s)
+
     @property
     def sim_time_s(self) -> float:
         """Simulated seconds since start."""

@@ -1,0 +1,145 @@
+"""The flight record: one JSON object per line (JSON Lines), written while the follow loop runs.
+
+Line types (key ``type``):
+
+* ``header`` (first line): ``version``, ``started_unix_s``, ``image_size`` ``[w, h]`` (pixels), ``tracker``,
+  ``source``, ``scenario`` (simulation only, else null), ``control_config`` (the full control
+  configuration as a nested dict, see ``sglafollow config --defaults``).
+* ``frame`` (one per processed frame):
+    - ``frame`` (index), ``t_s`` (capture timestamp, seconds; simulated seconds in a simulation),
+    - ``latency_ms``: ``capture_to_tracker``, ``tracker``, ``filter_controller``, ``send``, ``total``
+      (milliseconds from capture to the end of sending),
+    - ``tracker``: ``box_xywh`` (pixels or null), ``score`` (0..1), ``selected_block``, ``prior_used``,
+      ``active`` (a target is being tracked),
+    - ``follow``: ``state``, ``box_xywh`` (filtered, pixels or null), ``coast_time_s``, ``position_std_px``,
+      ``filter_accepted`` (bool or null), ``transitions`` (list of ``{from, to, reason, t_s}``),
+    - ``command``: the :class:`control.command.FollowCommand` fields (``mode``, ``vx_body_m_s``,
+      ``vy_body_m_s``, ``vz_body_m_s`` (down positive), ``yaw_rate_rad_s``, ``gimbal_mode``,
+      ``gimbal_pitch_rate_rad_s``, ``gimbal_yaw_rate_rad_s``, ``gimbal_pitch_rad``, ``gimbal_yaw_rad``, ``reason``),
+    - ``sent``: ``setpoint`` (bool: a velocity setpoint went on the wire), ``gimbal`` (bool),
+    - ``telemetry``: the :class:`control.telemetry.VehicleTelemetry` fields used by the step,
+    - ``truth`` (simulation only, else absent): ``box_xywh`` (pixels or null), ``visible_fraction``,
+      ``target_ne_m`` ``[north, east]``, ``vehicle_ne_m``, ``vehicle_height_m``, ``distance_m``
+      (horizontal vehicle-to-target distance, metres), ``desired_distance_m``.
+* ``event``: ``t_s``, ``kind`` (``select``, ``engage``, ``stop``, ``link``, ``camera``, ...), ``detail``;
+  ``select`` carries ``box_xywh``.
+* ``footer`` (last line): ``frames``, ``dropped_frames``, ``ended`` (why the loop stopped).
+
+Every line is flushed as it is written, so an interrupted flight leaves a readable record; the reader
+accepts a record without footer (and reports it) but rejects malformed lines naming file and line number.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Optional, TextIO
+
+from app.errors import UserError
+
+RECORD_VERSION = 1
+
+
+def _clean(obj: Any) -> Any:
+    """JSON-safe copy: NaN/inf become null, tuples lists."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if hasattr(obj, "item") and callable(obj.item):  # numpy scalars
+        return _clean(obj.item())
+    return obj
+
+
+class FlightRecorder:
+    """Writes a flight record file line by line (flushed each line). Use as a context manager."""
+
+    def __init__(self, path: str | Path, header: dict[str, Any]) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self._f: Optional[TextIO] = open(self.path, "w", encoding="utf-8")
+        except OSError as exc:
+            raise UserError(f"cannot write flight record {self.path}: {exc.strerror}") from None
+        self.frames = 0
+        self._write({"type": "header", "version": RECORD_VERSION, "started_unix_s": time.time(), **header})
+
+    def _write(self, obj: dict[str, Any]) -> None:
+        if self._f is None:
+            return
+        self._f.write(json.dumps(_clean(obj), separators=(",", ":")) + "\n")
+        self._f.flush()
+
+    def frame(self, data: dict[str, Any]) -> None:
+        self.frames += 1
+        self._write({"type": "frame", **data})
+
+    def event(self, t_s: float, kind: str, detail: str = "", **extra: Any) -> None:
+        self._write({"type": "event", "t_s": t_s, "kind": kind, "detail": detail, **extra})
+
+    def close(self, ended: str = "end of source", dropped_frames: int = 0) -> None:
+        if self._f is None:
+            return
+        self._write({"type": "footer", "frames": self.frames, "dropped_frames": dropped_frames, "ended": ended})
+        self._f.close()
+        self._f = None
+
+    def __enter__(self) -> "FlightRecorder":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close("interrupted" if exc and exc[0] is not None else "end of source")
+
+
+@dataclass
+class FlightRecord:
+    """A record read back: ``header``, ``frames`` and ``events`` (dicts as written), ``footer`` or None."""
+
+    path: Path
+    header: dict[str, Any]
+    frames: list[dict[str, Any]] = field(default_factory=list)
+    events: list[dict[str, Any]] = field(default_factory=list)
+    footer: Optional[dict[str, Any]] = None
+
+
+def read_record(path: str | Path) -> FlightRecord:
+    """Read a flight record; raises :class:`UserError` naming the file and line for malformed content."""
+    p = Path(path)
+    if not p.is_file():
+        raise UserError(f"flight record not found: {p}")
+    rec: Optional[FlightRecord] = None
+    with open(p, encoding="utf-8") as f:
+        for n, line in enumerate(f, 1):
+            if not line.strip():
+                continue
+            try:
+                obj = json.loads(line)
+            except json.JSONDecodeError as exc:
+                raise UserError(f"flight record {p}, line {n}: not valid JSON ({exc.msg})") from None
+            kind = obj.get("type") if isinstance(obj, dict) else None
+            if rec is None:
+                if kind != "header":
+                    raise UserError(f"flight record {p}, line {n}: first line must be the header, got {kind!r}")
+                if obj.get("version") != RECORD_VERSION:
+                    raise UserError(f"flight record {p}: version {obj.get('version')!r} not supported "
+                                    f"(this build reads version {RECORD_VERSION})")
+                rec = FlightRecord(p, obj)
+                continue
+            if kind == "frame":
+                for key in ("t_s", "tracker", "telemetry", "command", "follow"):
+                    if key not in obj:
+                        raise UserError(f"flight record {p}, line {n}: frame without {key!r}")
+                rec.frames.append(obj)
+            elif kind == "event":
+                rec.events.append(obj)
+            elif kind == "footer":
+                rec.footer = obj
+            else:
+                raise UserError(f"flight record {p}, line {n}: unknown line type {kind!r}")
+    if rec is None:
+        raise UserError(f"flight record {p} is empty")
+    return rec

@@ -1,0 +1,357 @@
+"""Closed-loop simulated flights: mocked autopilot (or a running SITL) + synthetic camera + the app's follow loop.
+
+The whole product runs as in flight: the app's :class:`app.mavlink.link.AutopilotLink` talks MAVLink over
+loopback UDP to the vehicle; the synthetic camera renders what the vehicle's camera sees from the vehicle's
+pose; :class:`app.follow_loop.FollowLoop` tracks, filters, controls and sends setpoints.
+
+Time: with the mock, the simulation is *paced* by the loop (the mock runs up to the next frame's instant and
+waits), so a flight runs as fast as the machine renders and tracks, and never outruns the app. With
+``connect`` (a real SITL) everything runs in real time. Scenario time 0 is the moment the ground station's
+target selection is applied (after take-off); the target waits at its start until then.
+
+World frames: the scenario is in its own NED frame; the vehicle's local NED frame (home = where it took off)
+is placed at the scenario's start point and rotated by the start yaw, so the vehicle starts behind the target
+looking at it.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import socket
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Optional
+
+import numpy as np
+
+from app.annotate import AnnotatedVideoWriter
+from app.errors import UserError
+from app.flight_record import FlightRecorder
+from app.follow_loop import FollowLoop, LoopConfig
+from app.frame_sources import Frame
+from app.link_setup import link_config_for
+from app.mavlink.config import DEFAULT_STREAM_RATES_HZ
+from app.mavlink.errors import LinkError
+from app.mavlink.link import AutopilotLink
+from app.mavlink.modes import AutopilotKind
+from control.config import ControlConfig
+from control.config_io import config_to_dict
+from control.follow import Follower
+from sim_replay.mock_autopilot import MockAutopilot, MockConfig
+from sim_replay.mock_autopilot.config import FaultConfig
+from sim_replay.synthetic.camera import CameraPose, SyntheticCamera
+from sim_replay.synthetic.paths import PathMotion
+from sim_replay.synthetic.scenario import Scenario
+from tracker.interface import Tracker
+
+log = logging.getLogger(__name__)
+
+#: Telemetry rates the replay asks for (Hz): the loop reads pose every frame.
+REPLAY_STREAM_RATES_HZ = {**DEFAULT_STREAM_RATES_HZ, "ATTITUDE": 30.0, "LOCAL_POSITION_NED": 30.0,
+                          "GIMBAL_DEVICE_ATTITUDE_STATUS": 30.0, "GLOBAL_POSITION_INT": 10.0}
+
+
+@dataclass
+class FlightOptions:
+    """A closed-loop flight.
+
+    Attributes:
+        personality: ``ardupilot`` or ``px4`` (the mock's personality; ignored with ``connect``).
+        connect: pymavlink URL of a running SITL / mock to fly instead of starting the mock.
+        speedup: the mock's maximum simulated-time rate (the loop paces it anyway).
+        duration_s: flight length (simulated seconds after the target selection); default: the scenario's.
+        faults: faults injected by the mock (times in simulated seconds since the mock started; see
+            :attr:`fault_offsets_from_start` to give them relative to scenario time 0).
+        camera_stall_from_s, camera_stall_to_s: scenario times during which the camera delivers nothing.
+        pilot_mode_change_at_s: scenario time at which the "pilot" switches the vehicle out of the follow mode.
+        link_cut_at_s, link_restore_at_s: scenario times of a link cut / restore.
+        record_path, video_path: outputs (``None``: not written).
+        progress: print a progress line to stderr about once a second.
+    """
+
+    personality: str = "ardupilot"
+    connect: Optional[str] = None
+    speedup: float = 20.0
+    duration_s: Optional[float] = None
+    camera_stall_from_s: Optional[float] = None
+    camera_stall_to_s: Optional[float] = None
+    pilot_mode_change_at_s: Optional[float] = None
+    link_cut_at_s: Optional[float] = None
+    link_restore_at_s: Optional[float] = None
+    record_path: Optional[Path] = None
+    video_path: Optional[Path] = None
+    progress: bool = False
+    loop: LoopConfig = field(default_factory=LoopConfig)
+    setup_timeout_s: float = 60.0
+
+
+@dataclass
+class FlightResult:
+    """What a flight produced: frames processed, wall time, final follow state, and per-frame summaries."""
+
+    frames: int
+    wall_s: float
+    sim_s: float
+    final_state: str
+    states: list[str]
+    distances_m: list[float]
+    target_in_frame: list[bool]
+    setpoints_sent: int
+    events: list[str]
+    record_path: Optional[Path]
+    video_path: Optional[Path]
+
+
+def control_for_scenario(base: ControlConfig, scenario: Scenario) -> ControlConfig:
+    """The scenario fixes the mission geometry: follow distance and height (and the camera's field of view);
+    speeds are raised to the scenario's ``vehicle.max_speed_m_s`` if the base configuration is slower.
+    Everything else (gains, filter, state machine, limits) comes from ``base``."""
+    import dataclasses
+
+    from control.config_io import validate_config
+
+    v = scenario.vehicle
+    limits = base.limits
+    speed = max(base.follow.max_speed_m_s, v.max_speed_m_s)
+    limits = dataclasses.replace(limits, max_horizontal_speed_m_s=max(limits.max_horizontal_speed_m_s, speed))
+    follow = dataclasses.replace(base.follow, desired_distance_m=v.follow_distance_m, max_speed_m_s=speed)
+    height = dataclasses.replace(base.height, desired_height_m=v.height_m)
+    camera = dataclasses.replace(base.camera, hfov_deg=scenario.camera.hfov_deg, vfov_deg=0.0)
+    return validate_config(dataclasses.replace(base, follow=follow, height=height, camera=camera, limits=limits),
+                           f"scenario {scenario.name}")
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class _Placement:
+    """Vehicle local NED (home at take-off) <-> scenario world NED."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        tgt = scenario.target
+        motion = PathMotion(np.array(tgt.waypoints), np.array(tgt.speeds), tgt.start_offset_m, tgt.loop)
+        st = motion.state(0.0)
+        v = scenario.vehicle
+        heading = math.radians(v.yaw_deg) if v.yaw_deg is not None else st.heading_rad
+        if v.start_north_m is not None:
+            n0, e0 = v.start_north_m, v.start_east_m or 0.0
+        else:
+            n0 = st.north_m - v.follow_distance_m * math.cos(heading)
+            e0 = st.east_m - v.follow_distance_m * math.sin(heading)
+        self.origin_ne = np.array([n0, e0])
+        self.yaw0 = heading
+        c, s = math.cos(heading), math.sin(heading)
+        self.rot = np.array([[c, -s], [s, c]])
+
+    def to_world(self, north_m: float, east_m: float) -> tuple[float, float]:
+        w = self.origin_ne + self.rot @ np.array([north_m, east_m])
+        return float(w[0]), float(w[1])
+
+
+def _wait(predicate: Callable[[], bool], timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.01)
+    raise LinkError(f"simulation setup: timed out after {timeout_s:.0f} s waiting for {what}")
+
+
+def fly(scenario: Scenario, tracker: Tracker, tracker_name: str, control: ControlConfig,
+        options: FlightOptions) -> FlightResult:
+    """Fly ``scenario`` closed loop and return the result (the record and video are written as it flies)."""
+    placement = _Placement(scenario)
+    camera = SyntheticCamera(scenario)
+    mock: Optional[MockAutopilot] = None
+    link: Optional[AutopilotLink] = None
+    try:
+        if options.connect is None:
+            port = _free_udp_port()
+            faults = FaultConfig()
+            mock = MockAutopilot(MockConfig(personality=options.personality, listen=(f"udpin:127.0.0.1:{port}",),
+                                            speedup=options.speedup, faults=faults)).start()
+            url = f"udpout:127.0.0.1:{port}"
+        else:
+            url = options.connect
+        try:
+            link = AutopilotLink.connect(url, link_config_for(url, control, stream_rates_hz=dict(REPLAY_STREAM_RATES_HZ),
+                                                              discovery_timeout_s=15.0, link_timeout_s=3.0,
+                                                              setpoint_timeout_s=2.0))
+        except LinkError as exc:
+            raise UserError(f"cannot connect to the vehicle at {url}: {exc}") from None
+        _take_off(link, mock, scenario)
+        return _fly_loop(scenario, camera, placement, tracker, tracker_name, control, options, link, mock)
+    finally:
+        if link is not None:
+            link.close()
+        if mock is not None:
+            mock.stop()
+
+
+def _take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scenario) -> None:
+    """Simulation only: follow mode, arm, take off to the scenario height, point the gimbal."""
+    sim = link.simulation
+    height = scenario.vehicle.height_m
+    kind = link.autopilot
+    if kind is AutopilotKind.ARDUPILOT:
+        sim.set_mode("GUIDED")
+    sim.arm(retry_for_s=60.0)
+    sim.takeoff(height)
+    pace = mock.cfg.speedup if mock is not None else 1.0
+    sim.wait_until(lambda t: (t.relative_alt_m or 0.0) > height - 0.5, 60.0 + 2 * height / pace)
+    if link.gimbal.protocol in ("v2", "legacy"):
+        link.gimbal.set_angles(math.radians(scenario.vehicle.gimbal_pitch_deg), 0.0)
+        target = math.radians(scenario.vehicle.gimbal_pitch_deg)
+        _wait(lambda: link.telemetry.gimbal_pitch_rad is not None and abs(link.telemetry.gimbal_pitch_rad - target) < 0.02,
+              20.0, "the gimbal to reach its start angle")
+    if kind is AutopilotKind.PX4:
+        end = time.monotonic() + 2.0 / pace + 0.3
+        while time.monotonic() < end:
+            link.offer_offboard()
+            time.sleep(0.03)
+        sim.set_mode("OFFBOARD")
+    _wait(lambda: link.can_command.ok, 20.0, f"the follow mode to be active (mode {link.telemetry.mode})")
+
+
+def _pose_from_mock(mock: MockAutopilot, placement: _Placement) -> tuple[CameraPose, float]:
+    _, _, st = mock.snapshot()
+    gp, gy = mock.gimbal_attitude()
+    n, e = placement.to_world(st.position_ned_m[0], st.position_ned_m[1])
+    # The camera model the app uses: body attitude then body-relative gimbal angles (what the mock reports).
+    pose = CameraPose(n, e, max(0.1, -st.position_ned_m[2]), st.yaw_rad + placement.yaw0, gp, roll_rad=st.roll_rad,
+                      pitch_rad=st.pitch_rad, gimbal_yaw_rad=gy, stabilised=False, yaw_rate_rad_s=st.yaw_rate_rad_s)
+    return pose, st.yaw_rad
+
+
+def _pose_from_link(link: AutopilotLink, placement: _Placement) -> CameraPose:
+    t = link.telemetry
+    pos = t.position_ned_m or (0.0, 0.0, -(t.relative_alt_m or 10.0))
+    n, e = placement.to_world(pos[0], pos[1])
+    return CameraPose(n, e, max(0.1, t.relative_alt_m if t.relative_alt_m is not None else -pos[2]),
+                      (t.yaw_rad or 0.0) + placement.yaw0, t.gimbal_pitch_rad if t.gimbal_pitch_rad is not None
+                      else math.radians(-45.0), gimbal_yaw_rad=t.gimbal_yaw_rad or 0.0, stabilised=True,
+                      yaw_rate_rad_s=t.yaw_rate_rad_s or 0.0)
+
+
+def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement, tracker: Tracker,
+              tracker_name: str, control: ControlConfig, options: FlightOptions, link: AutopilotLink,
+              mock: Optional[MockAutopilot]) -> FlightResult:
+    fps = scenario.camera.fps
+    duration = options.duration_s if options.duration_s is not None else scenario.duration_s
+    n_frames = int(round(duration * fps))
+    recorder = None
+    if options.record_path is not None:
+        recorder = FlightRecorder(options.record_path, {
+            "image_size": [scenario.camera.width_px, scenario.camera.height_px], "tracker": tracker_name,
+            "source": f"synthetic camera, scenario {scenario.name}", "scenario": scenario.name,
+            "personality": options.personality if options.connect is None else None, "connect": options.connect,
+            "control_config": config_to_dict(control)})
+    video = (AnnotatedVideoWriter(options.video_path, fps, (scenario.camera.width_px, scenario.camera.height_px))
+             if options.video_path is not None else None)
+    loop = FollowLoop(tracker, Follower(control), link=link, config=options.loop, recorder=recorder, video=video)
+    desired = control.follow.desired_distance_m
+    t0_sim = mock.sim_time_s if mock is not None else 0.0
+    t0_wall = time.monotonic()
+    states: list[str] = []
+    distances: list[float] = []
+    in_frame: list[bool] = []
+    events: list[str] = []
+    last_progress = t0_wall
+    ended = "end of scenario"
+    try:
+        for k in range(n_frames):
+            t_s = k / fps
+            if mock is not None:
+                mock.run_until(t0_sim + t_s)
+                _wait(lambda: mock.sim_time_s >= t0_sim + t_s - 1e-6, 10.0, "the simulation clock")
+                time.sleep(0.002)  # let the last telemetry of this instant reach the link
+            else:
+                lag = t0_wall + t_s - time.monotonic()
+                if lag > 0:
+                    time.sleep(lag)
+            _inject(k, t_s, fps, options, mock, link, events, recorder)
+            pose = _pose_from_mock(mock, placement)[0] if mock is not None else _pose_from_link(link, placement)
+            stalled = (options.camera_stall_from_s is not None and t_s >= options.camera_stall_from_s
+                       and (options.camera_stall_to_s is None or t_s < options.camera_stall_to_s))
+            rendered = camera.render(t_s, pose)
+            tgt = rendered.target
+            dist = math.hypot(tgt.state.north_m - pose.north_m, tgt.state.east_m - pose.east_m)
+            truth = {"box_xywh": list(tgt.box_xywh) if tgt.box_xywh else None,
+                     "visible_fraction": tgt.visible_fraction, "target_ne_m": [tgt.state.north_m, tgt.state.east_m],
+                     "vehicle_ne_m": [pose.north_m, pose.east_m], "vehicle_height_m": pose.height_m,
+                     "distance_m": dist, "desired_distance_m": desired}
+            frame = Frame(k, t_s, rendered.image, capture_monotonic_s=time.monotonic(), truth=truth)
+            if k == 0:
+                if tgt.box_xywh is None:
+                    raise UserError(f"scenario {scenario.name}: the target is not visible in the first frame")
+                _select_from_ground_station(loop, frame, tgt.box_xywh)
+            step = loop.process(None if stalled else frame, t_s)
+            states.append(step.follow.state.value)
+            distances.append(dist)
+            in_frame.append(tgt.visible_fraction > 0)
+            now = time.monotonic()
+            if options.progress and now - last_progress > 1.0:
+                last_progress = now
+                rate = t_s / max(now - t0_wall, 1e-6)
+                print(f"\r  t {t_s:5.1f}/{duration:.0f} s  {step.follow.state.value:<9}  distance {dist:5.1f} m  "
+                      f"{rate:4.1f}x real time", end="", file=sys.stderr, flush=True)
+    except KeyboardInterrupt:
+        ended = "interrupted"
+        raise
+    finally:
+        loop.shutdown(len(states) / fps, f"flight ended: {ended}")
+        if mock is not None:
+            mock.run_until(None)
+        if recorder is not None:
+            recorder.close(ended)
+        if video is not None:
+            video.close()
+        if options.progress:
+            print(file=sys.stderr)
+    return FlightResult(frames=len(states), wall_s=time.monotonic() - t0_wall, sim_s=len(states) / fps,
+                        final_state=states[-1] if states else "idle", states=states, distances_m=distances,
+                        target_in_frame=in_frame, setpoints_sent=loop.setpoints_sent, events=events,
+                        record_path=options.record_path, video_path=options.video_path)
+
+
+def _select_from_ground_station(loop: FollowLoop, frame: Frame, box: tuple[float, float, float, float]) -> None:
+    """Apply the first-frame ground-truth box as a ground station's TRACK_RECTANGLE would arrive: normalised
+    top-left / bottom-right corners through the link's camera-tracking event queue."""
+    from app.mavlink.camera_tracking import TrackRectangleRequest
+
+    h, w = frame.image.shape[:2]
+    x, y, bw, bh = box
+    req = TrackRectangleRequest(x / w, y / h, (x + bw) / w, (y + bh) / h, source_system=255, source_component=190)
+    loop.link.camera_tracking.events.put(req)
+
+
+def _inject(k: int, t_s: float, fps: float, options: FlightOptions, mock: Optional[MockAutopilot],
+            link: AutopilotLink, events: list[str], recorder: Optional[FlightRecorder]) -> None:
+    """Faults at scenario times (mock only, except the camera stall which is the harness's own)."""
+    def at(when: Optional[float]) -> bool:
+        return when is not None and abs(t_s - when) < 0.5 / fps
+
+    def note(text: str) -> None:
+        events.append(f"{t_s:.2f} s: {text}")
+        if recorder is not None:
+            recorder.event(t_s, "fault", text)
+
+    if options.camera_stall_from_s is not None and at(options.camera_stall_from_s):
+        note("camera stalls")
+    if mock is None:
+        return
+    if at(options.pilot_mode_change_at_s):
+        mode = "LOITER" if mock.cfg.personality == "ardupilot" else "POSCTL"
+        mock.pilot_set_mode(mode)
+        note(f"pilot switches to {mode}")
+    if at(options.link_cut_at_s):
+        mock.cut_link()
+        note("link cut")
+    if at(options.link_restore_at_s):
+        mock.restore_link()
+        note("link restored")
