@@ -18,9 +18,14 @@ from tracker.errors import TrackerError
 #: Subcommand modules, imported lazily so ``sglafollow --help`` stays fast.
 COMMAND_MODULES: tuple[str, ...] = (
     "app.commands.mock_autopilot",
+    "app.commands.replay",
+    "app.commands.run",
     "app.commands.config",
     "app.commands.track",
     "app.commands.model_info",
+    "app.commands.evaluate",
+    "app.commands.benchmark",
+    "app.commands.report",
 )
 
 

@@ -97,13 +97,15 @@ class FlightRecorder:
 
 @dataclass
 class FlightRecord:
-    """A record read back: ``header``, ``frames`` and ``events`` (dicts as written), ``footer`` or None."""
+    """A record read back: ``header``, ``frames`` and ``events`` (dicts as written), ``footer`` or None;
+    ``entries`` holds frames and events in file order."""
 
     path: Path
     header: dict[str, Any]
     frames: list[dict[str, Any]] = field(default_factory=list)
     events: list[dict[str, Any]] = field(default_factory=list)
     footer: Optional[dict[str, Any]] = None
+    entries: list[dict[str, Any]] = field(default_factory=list)
 
 
 def read_record(path: str | Path) -> FlightRecord:
@@ -134,8 +136,10 @@ def read_record(path: str | Path) -> FlightRecord:
                     if key not in obj:
                         raise UserError(f"flight record {p}, line {n}: frame without {key!r}")
                 rec.frames.append(obj)
+                rec.entries.append(obj)
             elif kind == "event":
                 rec.events.append(obj)
+                rec.entries.append(obj)
             elif kind == "footer":
                 rec.footer = obj
             else:

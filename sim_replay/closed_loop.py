@@ -97,6 +97,7 @@ class FlightResult:
     final_state: str
     states: list[str]
     distances_m: list[float]
+    vehicle_speeds_m_s: list[float]
     target_in_frame: list[bool]
     setpoints_sent: int
     events: list[str]
@@ -210,22 +211,35 @@ def _take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scen
         _wait(lambda: link.telemetry.gimbal_pitch_rad is not None and abs(link.telemetry.gimbal_pitch_rad - target) < 0.02,
               20.0, "the gimbal to reach its start angle")
     if kind is AutopilotKind.PX4:
-        end = time.monotonic() + 2.0 / pace + 0.3
-        while time.monotonic() < end:
-            link.offer_offboard()
-            time.sleep(0.03)
+        # PX4 accepts OFFBOARD only after setpoints have streamed (> 2 Hz) for about 1 s.
+        if mock is not None:  # step the simulated clock so the stream is dense in simulated time
+            t = mock.sim_time_s
+            for _ in range(16):
+                t += 0.1
+                mock.run_until(t)
+                _wait(lambda: mock.sim_time_s >= t - 1e-6, 10.0, "the simulation clock")
+                link.offer_offboard()
+                time.sleep(0.005)
+        else:
+            end = time.monotonic() + 1.5
+            while time.monotonic() < end:
+                link.offer_offboard()
+                time.sleep(0.05)
         sim.set_mode("OFFBOARD")
+        if mock is not None:
+            mock.run_until(None)
     _wait(lambda: link.can_command.ok, 20.0, f"the follow mode to be active (mode {link.telemetry.mode})")
 
 
 def _pose_from_mock(mock: MockAutopilot, placement: _Placement) -> tuple[CameraPose, float]:
+    """Camera pose from the mock's true state, and the vehicle's true horizontal speed (m/s)."""
     _, _, st = mock.snapshot()
     gp, gy = mock.gimbal_attitude()
     n, e = placement.to_world(st.position_ned_m[0], st.position_ned_m[1])
     # The camera model the app uses: body attitude then body-relative gimbal angles (what the mock reports).
     pose = CameraPose(n, e, max(0.1, -st.position_ned_m[2]), st.yaw_rad + placement.yaw0, gp, roll_rad=st.roll_rad,
                       pitch_rad=st.pitch_rad, gimbal_yaw_rad=gy, stabilised=False, yaw_rate_rad_s=st.yaw_rate_rad_s)
-    return pose, st.yaw_rad
+    return pose, math.hypot(st.velocity_ned_m_s[0], st.velocity_ned_m_s[1])
 
 
 def _pose_from_link(link: AutopilotLink, placement: _Placement) -> CameraPose:
@@ -259,6 +273,7 @@ def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement
     t0_wall = time.monotonic()
     states: list[str] = []
     distances: list[float] = []
+    speeds: list[float] = []
     in_frame: list[bool] = []
     events: list[str] = []
     last_progress = t0_wall
@@ -275,7 +290,12 @@ def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement
                 if lag > 0:
                     time.sleep(lag)
             _inject(k, t_s, fps, options, mock, link, events, recorder)
-            pose = _pose_from_mock(mock, placement)[0] if mock is not None else _pose_from_link(link, placement)
+            if mock is not None:
+                pose, speed = _pose_from_mock(mock, placement)
+            else:
+                pose = _pose_from_link(link, placement)
+                v = link.telemetry.velocity_ned_m_s
+                speed = math.hypot(v[0], v[1]) if v else math.nan
             stalled = (options.camera_stall_from_s is not None and t_s >= options.camera_stall_from_s
                        and (options.camera_stall_to_s is None or t_s < options.camera_stall_to_s))
             rendered = camera.render(t_s, pose)
@@ -284,7 +304,7 @@ def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement
             truth = {"box_xywh": list(tgt.box_xywh) if tgt.box_xywh else None,
                      "visible_fraction": tgt.visible_fraction, "target_ne_m": [tgt.state.north_m, tgt.state.east_m],
                      "vehicle_ne_m": [pose.north_m, pose.east_m], "vehicle_height_m": pose.height_m,
-                     "distance_m": dist, "desired_distance_m": desired}
+                     "distance_m": dist, "desired_distance_m": desired, "vehicle_speed_m_s": speed}
             frame = Frame(k, t_s, rendered.image, capture_monotonic_s=time.monotonic(), truth=truth)
             if k == 0:
                 if tgt.box_xywh is None:
@@ -293,6 +313,7 @@ def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement
             step = loop.process(None if stalled else frame, t_s)
             states.append(step.follow.state.value)
             distances.append(dist)
+            speeds.append(speed)
             in_frame.append(tgt.visible_fraction > 0)
             now = time.monotonic()
             if options.progress and now - last_progress > 1.0:
@@ -314,7 +335,7 @@ def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement
         if options.progress:
             print(file=sys.stderr)
     return FlightResult(frames=len(states), wall_s=time.monotonic() - t0_wall, sim_s=len(states) / fps,
-                        final_state=states[-1] if states else "idle", states=states, distances_m=distances,
+                        final_state=states[-1] if states else "idle", states=states, distances_m=distances, vehicle_speeds_m_s=speeds,
                         target_in_frame=in_frame, setpoints_sent=loop.setpoints_sent, events=events,
                         record_path=options.record_path, video_path=options.video_path)
 

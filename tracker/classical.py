@@ -1,9 +1,12 @@
 """Classical OpenCV trackers behind the project's :class:`~tracker.interface.Tracker` interface.
 
 MIL ships with every OpenCV build; KCF and CSRT only with the contrib build (``opencv-contrib-python``), so
-they are offered when present (:func:`available_classical_trackers`). OpenCV trackers report success or
-failure only (score 1.0 / 0.0) and cannot re-centre their search on a given box, so ``prior_box`` is not
-used (``TrackResult.prior_used`` is False).
+they are offered when present (:func:`available_classical_trackers`). OpenCV trackers only say success or
+failure, so the score is computed here: ``1 - Bhattacharyya distance`` between the hue-saturation histogram
+of the box's content and that of the box at initialisation (0..1; tolerant to small misalignment and
+scale change); 0 when OpenCV reports failure. It drops when the box sits on something else (an occluder,
+background). OpenCV trackers
+cannot re-centre their search on a given box, so ``prior_box`` is not used (``prior_used`` is False).
 """
 from __future__ import annotations
 
@@ -39,6 +42,18 @@ def available_classical_trackers() -> list[str]:
     return [n for n in CLASSICAL_TRACKERS if _factory(n.upper()) is not None]
 
 
+def _patch(frame: np.ndarray, box: tuple[float, float, float, float]) -> Optional[np.ndarray]:
+    """Normalised hue-saturation histogram (16 x 8 bins) of the box's content (None if it has no pixels)."""
+    H, W = frame.shape[:2]
+    x0, y0 = max(0, int(round(box[0]))), max(0, int(round(box[1])))
+    x1, y1 = min(W, int(round(box[0] + box[2]))), min(H, int(round(box[1] + box[3])))
+    if x1 - x0 < 2 or y1 - y0 < 2:
+        return None
+    hsv = cv2.cvtColor(np.ascontiguousarray(frame[y0:y1, x0:x1]), cv2.COLOR_RGB2HSV)
+    hist = cv2.calcHist([hsv], [0, 1], None, [16, 8], [0, 180, 0, 256])
+    return cv2.normalize(hist, hist, 1.0, 0.0, cv2.NORM_L1)
+
+
 class OpenCVTracker(Tracker):
     """An OpenCV ``cv2.Tracker`` (MIL, KCF, CSRT). Frames H x W x 3 uint8 RGB; boxes in pixels."""
 
@@ -55,6 +70,7 @@ class OpenCVTracker(Tracker):
         self._create = create
         self._impl: Optional[object] = None
         self._box: Optional[tuple[float, float, float, float]] = None
+        self._template: Optional[np.ndarray] = None
 
     def initialize(self, frame: np.ndarray, box_xywh: Sequence[float]) -> None:
         frame = validate_frame(frame)
@@ -63,6 +79,7 @@ class OpenCVTracker(Tracker):
         rect = (int(round(x)), int(round(y)), max(1, int(round(w))), max(1, int(round(h))))
         self._impl.init(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR), rect)
         self._box = (x, y, w, h)
+        self._template = _patch(frame, self._box)
 
     def track(self, frame: np.ndarray, prior_box: Optional[Sequence[float]] = None) -> TrackResult:
         self._require_initialized(self._impl is not None)
@@ -73,9 +90,13 @@ class OpenCVTracker(Tracker):
         t1 = time.perf_counter()
         ok, rect = self._impl.update(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
         t2 = time.perf_counter()
+        score = 0.0
         if ok:
             self._box = tuple(float(v) for v in rect)
-        total = (t2 - t0) * 1e3
-        return TrackResult(box_xywh=self._box, score=1.0 if ok else 0.0,
+            patch = _patch(frame, self._box)
+            if patch is not None and self._template is not None:
+                score = float(np.clip(1.0 - cv2.compareHist(patch, self._template, cv2.HISTCMP_BHATTACHARYYA), 0.0, 1.0))
+        total = (time.perf_counter() - t0) * 1e3
+        return TrackResult(box_xywh=self._box, score=score,
                            latency_ms={"preprocess": (t1 - t0) * 1e3, "network": (t2 - t1) * 1e3,
                                        "postprocess": 0.0, "total": total})

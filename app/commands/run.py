@@ -1,0 +1,143 @@
+"""``sglafollow run``: the onboard command. Camera frames in, MAVLink setpoints out.
+
+    sglafollow run --connect udpin:0.0.0.0:14550 --source 0 --checkpoint sglatrack.pth.tar
+    sglafollow run --connect /dev/ttyAMA0,921600 --source "rtsp://192.168.144.25:8554/main.264" \\
+                   --config follow.toml --record flight.jsonl --video flight.mp4
+
+The target comes from the ground station (MAVLink camera-tracking TRACK_RECTANGLE / TRACK_POINT) or from
+``--init-box`` on the first frame. Following starts only when the pilot puts the vehicle in GUIDED
+(ArduPilot) or OFFBOARD (PX4); the app never arms, takes off or changes mode. Ctrl-C / SIGTERM: brake once,
+release the gimbal, close the record and video, exit.
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Optional
+
+from app.errors import UserError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="onboard follow loop: camera -> tracker -> controller -> MAVLink",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--connect", required=True, metavar="URL",
+                   help="autopilot connection (pymavlink URL: udpin:HOST:PORT, udpout:, tcp:, /dev/ttyX,BAUD)")
+    p.add_argument("--source", required=True, metavar="SRC",
+                   help="camera: device index, video file, rtsp:// URL, GStreamer pipeline, image folder/pattern")
+    p.add_argument("--checkpoint", metavar="CKPT", help="SGLATrack checkpoint")
+    p.add_argument("--tracker", choices=("sglatrack", "mil", "kcf", "csrt"), default=None,
+                   help="tracker (default: sglatrack; needs --checkpoint)")
+    p.add_argument("--config", metavar="FILE", help="control configuration (TOML/YAML, see `sglafollow config`)")
+    p.add_argument("--init-box", metavar="X,Y,W,H", help="target box in the first frame (pixels)")
+    p.add_argument("--record", metavar="FILE", help="write the flight record (JSON lines)")
+    p.add_argument("--video", metavar="FILE", help="write the annotated video")
+    p.add_argument("--fps", type=float, default=30.0, help="frame rate of image sequences (default 30)")
+    p.add_argument("--device", default="cpu", help="tracker device: cpu (default) or cuda")
+    p.add_argument("--max-frames", type=int, metavar="N", help="stop after N frames")
+    p.add_argument("--gcs-sysid", type=int, action="append", metavar="ID",
+                   help="ground-station system id allowed to send tracking commands (repeatable; default 255, 245)")
+    p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key file (enables signing)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    from app.commands.track import parse_box
+    from app.flight_record import FlightRecorder
+    from app.follow_loop import FollowLoop, LoopConfig
+    from app.link_setup import link_config_for
+    from app.live_sources import open_live_source
+    from app.mavlink.config import CameraTrackingConfig, SigningConfig
+    from app.mavlink.errors import LinkError
+    from app.mavlink.link import AutopilotLink
+    from control.config import ControlConfig
+    from control.config_io import config_to_dict, load_config
+    from control.errors import ConfigError
+    from control.follow import Follower
+    from tracker.factory import create_tracker
+    from tracker.sglatrack import SGLATrackConfig
+
+    init_box = parse_box(args.init_box) if args.init_box else None
+    if args.max_frames is not None and args.max_frames < 1:
+        raise UserError(f"--max-frames must be >= 1, got {args.max_frames}")
+    try:
+        control = load_config(args.config) if args.config else ControlConfig()
+    except ConfigError as exc:
+        raise UserError(str(exc)) from None
+    tracker_name = args.tracker or "sglatrack"
+    tracker = create_tracker(tracker_name, checkpoint=args.checkpoint, config=SGLATrackConfig(device=args.device))
+    source = open_live_source(args.source, fps=args.fps)
+    extra = {}
+    if args.gcs_sysid:
+        extra["camera_tracking"] = CameraTrackingConfig(gcs_system_ids=tuple(args.gcs_sysid))
+    if args.signing_key:
+        extra["signing"] = SigningConfig(key_file=args.signing_key)
+    try:
+        link = AutopilotLink.connect(args.connect, link_config_for(args.connect, control, **extra))
+    except LinkError as exc:
+        source.close()
+        raise UserError(f"cannot connect to the autopilot at {args.connect}: {exc}") from None
+    stop = threading.Event()
+    reason = {"text": "end of source"}
+
+    def on_signal(signum: int, _frame: object) -> None:
+        reason["text"] = f"signal {signal.Signals(signum).name}"
+        stop.set()
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    recorder = None
+    video = None
+    loop: Optional[FollowLoop] = None
+    t_last = 0.0
+    try:
+        first = source.read(timeout_s=10.0)
+        if first is None:
+            raise UserError(f"no frame from {source.description} within 10 s")
+        h, w = first.image.shape[:2]
+        if args.record:
+            recorder = FlightRecorder(args.record, {"image_size": [w, h], "tracker": tracker_name,
+                                                    "source": source.description, "scenario": None,
+                                                    "connect": args.connect, "control_config": config_to_dict(control)})
+        if args.video:
+            from app.annotate import AnnotatedVideoWriter
+
+            video = AnnotatedVideoWriter(args.video, args.fps, (w, h))
+        loop = FollowLoop(tracker, Follower(control), link=link, config=LoopConfig(), recorder=recorder, video=video)
+        if init_box is not None:
+            if not loop.select_target(first, init_box):
+                raise UserError(f"--init-box {args.init_box} was rejected for the first frame ({w}x{h})")
+        print(f"sglafollow run: {source.description} -> {args.connect} ({link.autopilot.value if link.autopilot else '?'}, "
+              f"mode {link.telemetry.mode}); waiting for a target and the follow mode", file=sys.stderr)
+        frame = first
+        n = 0
+        while not stop.is_set():
+            t_last = frame.timestamp_s if frame is not None else source.now_s()
+            loop.process(frame, t_last)
+            n += 1
+            if args.max_frames is not None and n >= args.max_frames:
+                reason["text"] = f"--max-frames {args.max_frames} reached"
+                break
+            if frame is None and source.ended:
+                reason["text"] = f"camera ended ({source.error or 'end of source'})"
+                break
+            frame = source.read(timeout_s=loop.config.camera_timeout_s)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        if loop is not None:
+            loop.shutdown(t_last, f"app stopping: {reason['text']}")
+        link.close()
+        source.close()
+        if recorder is not None:
+            recorder.close(reason["text"], dropped_frames=source.dropped)
+        if video is not None:
+            video.close()
+    print(f"sglafollow run: stopped ({reason['text']}); {loop.frames if loop else 0} frames, "
+          f"{source.dropped} dropped, {loop.setpoints_sent if loop else 0} setpoints sent", file=sys.stderr)
+    return 0

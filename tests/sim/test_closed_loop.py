@@ -1,0 +1,105 @@
+"""Closed-loop flights: mocked autopilot over loopback MAVLink + synthetic camera + the app's follow loop.
+
+The classical MIL tracker is used (no SGLATrack weights ship yet); it is not deterministic, so the
+assertions are about behaviour with margins, not exact numbers.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from app.flight_record import read_record
+from app.record_replay import recorded_control_config, rerun
+
+from sim_helpers import flight
+
+FPS = 15.0
+
+
+def _first(states: list[str], wanted: set[str], start: int = 0) -> int:
+    return next((i for i in range(start, len(states)) if states[i] in wanted), -1)
+
+
+@pytest.mark.parametrize("personality", ["ardupilot", "px4"])
+def test_vehicle_follows_the_car(straight_road, tmp_path, personality):
+    r = flight(straight_road, tmp_path, personality=personality, duration_s=13.0)
+    assert r.frames == 195
+    follow = sum(s == "following" for s in r.states) / r.frames
+    assert follow > 0.9, f"following only {follow:.0%} of the flight"
+    assert np.mean(r.target_in_frame) > 0.95
+    # The car drives about 90 m; the vehicle keeps up: the distance stays bounded and the vehicle is fast.
+    d = np.array(r.distances_m)
+    assert d.max() < 60.0 and d[-15:].mean() < 50.0
+    assert np.mean(r.vehicle_speeds_m_s[-15:]) > 6.0
+    assert r.setpoints_sent >= 0.9 * r.frames
+    rec = read_record(tmp_path / "record.jsonl")
+    assert rec.footer is not None and rec.footer["frames"] == r.frames
+    assert all(f["sent"]["setpoint"] for f in rec.frames[10:])
+
+
+def test_link_cut_stops_the_app_and_the_vehicle_brakes(straight_road, tmp_path):
+    r = flight(straight_road, tmp_path, duration_s=14.0, link_cut_at_s=7.0)
+    cut = int(7.0 * FPS)
+    assert r.states[cut - 1] == "following"
+    aborted = _first(r.states, {"aborted"}, cut)
+    assert aborted > 0, "the app never noticed the link cut"
+    assert (aborted - cut) / FPS < 4.0  # link timeout (3 s real) while the flight runs at about real time
+    rec = read_record(tmp_path / "record.jsonl")
+    assert not any(f["sent"]["setpoint"] for f in rec.frames[aborted:])
+    # ArduPilot stops the vehicle GUID_TIMEOUT (3 s) after the last velocity command it received.
+    assert max(r.vehicle_speeds_m_s[cut:cut + 5]) > 2.0
+    assert max(r.vehicle_speeds_m_s[-10:]) < 0.5
+
+
+def test_pilot_mode_change_stops_commanding_at_once(straight_road, tmp_path):
+    r = flight(straight_road, tmp_path, duration_s=10.0, pilot_mode_change_at_s=5.0)
+    change = int(5.0 * FPS)
+    aborted = _first(r.states, {"aborted"}, change)
+    assert 0 <= aborted - change <= 6  # heartbeats at 4 Hz: within a few frames
+    rec = read_record(tmp_path / "record.jsonl")
+    reasons = " ".join(t["reason"] for f in rec.frames for t in f["follow"]["transitions"])
+    assert "pilot took over" in reasons
+    assert not any(f["sent"]["setpoint"] for f in rec.frames[aborted:])
+    assert max(r.vehicle_speeds_m_s[-10:]) < 1.0  # LOITER brakes the vehicle
+
+
+def test_camera_stall_brakes_and_holds(straight_road, tmp_path):
+    r = flight(straight_road, tmp_path, duration_s=10.0, camera_stall_from_s=5.0)
+    stall = int(5.0 * FPS)
+    assert r.states[stall - 1] == "following"
+    assert r.states[stall] == "aborted"
+    rec = read_record(tmp_path / "record.jsonl")
+    assert "camera failure" in " ".join(t["reason"] for t in rec.frames[stall]["follow"]["transitions"])
+    assert not any(f["sent"]["setpoint"] for f in rec.frames[stall + 1:])
+    assert max(r.vehicle_speeds_m_s[-5:]) < 1.0  # the link's brake, then the autopilot's timeout
+
+
+def test_occlusion_coasts_then_reacquires_or_holds(bridge_scenario, tmp_path):
+    r = flight(bridge_scenario, tmp_path, duration_s=14.0)
+    follow = _first(r.states, {"following"})
+    coast = _first(r.states, {"coasting"}, follow)
+    assert follow >= 0 and coast > follow, f"never coasted: {sorted(set(r.states))}"
+    after = set(r.states[coast:])
+    assert after & {"following", "lost"}, after
+    rec = read_record(tmp_path / "record.jsonl")
+    for f in rec.frames:
+        if f["follow"]["state"] == "lost":  # hold: zero velocities
+            c = f["command"]
+            assert c["mode"] == "hold" and c["vx_body_m_s"] == 0 and c["vy_body_m_s"] == 0 and c["vz_body_m_s"] == 0
+    # While coasting the commands are scaled down (slow down), never above the following level.
+    coast_v = [abs(f["command"]["vx_body_m_s"]) for f in rec.frames if f["follow"]["state"] == "coasting"]
+    assert max(coast_v) <= rec.header["control_config"]["follow"]["max_speed_m_s"] + 1e-9
+
+
+def test_record_rerun_reproduces_the_flight_exactly_and_differs_with_other_gains(straight_road, tmp_path):
+    flight(straight_road, tmp_path, duration_s=6.0)
+    rec = read_record(tmp_path / "record.jsonl")
+    same = rerun(rec)
+    assert same.compared_frames == len(rec.frames) and same.identical
+    cfg = recorded_control_config(rec)
+    yaw = dataclasses.replace(cfg.yaw, pid=dataclasses.replace(cfg.yaw.pid, kp=cfg.yaw.pid.kp * 3))
+    fwd = dataclasses.replace(cfg.follow, forward_pid=dataclasses.replace(cfg.follow.forward_pid, kp=0.1))
+    other = rerun(rec, dataclasses.replace(cfg, yaw=yaw, follow=fwd))
+    assert not other.identical and other.max_abs_diff["vx_body_m_s"] > 0
