@@ -1,0 +1,117 @@
+"""The synthetic aerial camera: geometry of the ground truth, occlusion, scenarios as data."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sim_replay.synthetic.camera import CameraPose, SyntheticCamera
+from sim_replay.synthetic.open_loop import render_sequence
+from sim_replay.synthetic.paths import PathMotion
+from sim_replay.synthetic.scenario import ScenarioError, builtin_scenarios, load_scenario, scenario_from_dict
+
+MINIMAL = {"name": "t", "targets": [{"waypoints": [[0, 0], [100, 0]], "speeds": [[0, 5.0]]}]}
+
+
+def _looking_down_at(n: float, e: float, h: float = 30.0) -> CameraPose:
+    return CameraPose(n, e, h, 0.0, -math.pi / 2)
+
+
+def test_nadir_view_puts_the_target_at_the_image_centre_with_the_right_size():
+    s = scenario_from_dict({**MINIMAL, "effects": {"noise_sigma": 0.0, "motion_blur": False, "lighting_amplitude": 0.0}})
+    cam = SyntheticCamera(s)
+    f = cam.render(0.0, _looking_down_at(0.0, 0.0, 30.0))
+    box = f.target.box_xywh
+    assert box is not None and f.target.visible_fraction > 0.95
+    cx, cy = box[0] + box[2] / 2, box[1] + box[3] / 2
+    assert abs(cx - 320) < 3 and abs(cy - 180) < 3
+    # A 4.5 m long car seen from 30 m (+1.5 m roof nearer) with fx = 320/tan(35 deg): about 4.5*fx/28.5 px tall.
+    fx = 320 / math.tan(math.radians(35))
+    assert box[3] == pytest.approx(4.5 * fx / 28.5, rel=0.12)
+    assert box[2] == pytest.approx(1.9 * fx / 28.5, rel=0.2)
+
+
+def test_target_moves_in_the_image_as_it_drives():
+    s = scenario_from_dict(MINIMAL)
+    cam = SyntheticCamera(s)
+    pose = _looking_down_at(5.0, 0.0)
+    y0 = cam.render(0.0, pose).target.box_xywh[1]
+    y1 = cam.render(1.0, pose).target.box_xywh[1]
+    # Camera looking straight down with yaw 0: north is up in the image (image y decreases).
+    assert y1 < y0 - 20
+
+
+def test_target_out_of_view_has_no_box():
+    cam = SyntheticCamera(scenario_from_dict(MINIMAL))
+    f = cam.render(0.0, _looking_down_at(80.0, 80.0))
+    assert f.target.box_xywh is None and f.target.visible_fraction == 0.0
+
+
+def test_occluder_hides_the_target():
+    data = {**MINIMAL, "occluders": [{"kind": "tree", "center_ne_m": [0, 0], "radius_m": 6.0, "height_m": 8.0}]}
+    cam = SyntheticCamera(scenario_from_dict(data))
+    f = cam.render(0.0, _looking_down_at(0.0, 0.0))
+    assert f.target.occluded_fraction > 0.9 and f.target.visible_fraction < 0.1
+
+
+def test_render_is_deterministic_for_a_seed_and_differs_across_seeds():
+    s = load_scenario("straight_road")
+    a = render_sequence(s, num_frames=3)
+    b = render_sequence(s, num_frames=3)
+    np.testing.assert_array_equal(a.frames[2], b.frames[2])
+    c = render_sequence(scenario_from_dict({**MINIMAL, "seed": 5}), num_frames=1)
+    d = render_sequence(scenario_from_dict({**MINIMAL, "seed": 6}), num_frames=1)
+    assert np.abs(c.frames[0].astype(int) - d.frames[0].astype(int)).mean() > 5
+    assert a.frames[0].shape == (360, 640, 3) and a.frames[0].dtype == np.uint8
+
+
+def test_leaving_the_field_of_view_gives_absent_ground_truth():
+    seq = render_sequence(load_scenario("leaves_fov"), num_frames=int(20 * 15))
+    assert not np.isnan(seq.gt_boxes[0]).any()
+    assert np.isnan(seq.gt_boxes[-1]).all()
+
+
+def test_path_motion_integrates_the_speed_profile():
+    m = PathMotion(np.array([[0, 0], [10, 0], [10, 10]]), np.array([[0, 0.0], [2, 2.0], [10, 2.0]]))
+    assert m.distance(2.0) == pytest.approx(2.0)  # ramp 0 -> 2 m/s over 2 s
+    st = m.state(7.0)  # 2 + 2*5 = 12 m: 2 m into the second leg (heading east)
+    assert (st.north_m, st.east_m) == pytest.approx((10.0, 2.0))
+    assert st.heading_rad == pytest.approx(math.pi / 2)
+    assert m.state(100.0).speed_m_s == 0.0  # stopped at the end
+
+
+def test_every_builtin_scenario_loads():
+    names = builtin_scenarios()
+    for required in ("default", "straight_road", "turns", "speed_changes", "stop_and_go", "occlusion_trees",
+                     "occlusion_bridge", "distractor_crossing", "leaves_fov"):
+        assert required in names
+    for n in names:
+        assert load_scenario(n).description
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"colour": 1}, "colour: unknown key"),
+    ({"duration_s": -1}, "duration_s: must be > 0"),
+    ({"camera": {"hfov_deg": 200}}, "camera.hfov_deg"),
+    ({"targets": []}, "exactly one target"),
+    ({"targets": [{"waypoints": [[0, 0]], "speeds": [[0, 1]]}]}, "targets[0].waypoints"),
+    ({"targets": [{"waypoints": [[0, 0], [1, 1]], "speeds": [[0, 1]], "kind": "tank"}]}, "unknown kind 'tank'"),
+    ({"ground": {"textures": ["lava"]}}, "unknown texture 'lava'"),
+    ({"occluders": [{"kind": "tree", "center_ne_m": [0, 0], "height_m": 99}]}, "occluders[0].height_m"),
+])
+def test_bad_scenarios_name_the_key(change, message):
+    with pytest.raises(ScenarioError) as e:
+        scenario_from_dict({**MINIMAL, **change}, "x.toml")
+    assert message in str(e.value) and "x.toml" in str(e.value)
+
+
+def test_scenario_files(tmp_path):
+    with pytest.raises(ScenarioError, match="unknown scenario 'nope'"):
+        load_scenario("nope")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("duration_s = [")
+    with pytest.raises(ScenarioError, match="not valid TOML"):
+        load_scenario(bad)
+    with pytest.raises(ScenarioError, match="not found"):
+        load_scenario(tmp_path / "missing.toml")
