@@ -107,22 +107,24 @@ class SyntheticSequence:
 
 def iter_open_loop(scenario: Scenario, num_frames: Optional[int] = None, seed: Optional[int] = None,
                    effects: bool = True, follow: ScriptedFollow = ScriptedFollow(),
-                   camera: Optional[SyntheticCamera] = None) -> Iterator[RenderedFrame]:
-    """Render the scenario frame by frame with the scripted follower (``seed`` varies the wobble)."""
+                   camera: Optional[SyntheticCamera] = None, stride: int = 1) -> Iterator[RenderedFrame]:
+    """Render the scenario frame by frame with the scripted follower (``seed`` varies the wobble); with
+    ``stride`` > 1 only every ``stride``-th frame is rendered (the motion is still simulated at full rate)."""
     fps = scenario.camera.fps
     n = num_frames if num_frames is not None else int(scenario.duration_s * fps)
     times = np.arange(n) / fps
     cam = camera or SyntheticCamera(scenario)
-    for t, pose in zip(times, scripted_poses(scenario, times, follow, seed)):
-        yield cam.render(float(t), pose, effects=effects)
+    for i, (t, pose) in enumerate(zip(times, scripted_poses(scenario, times, follow, seed))):
+        if i % stride == 0:
+            yield cam.render(float(t), pose, effects=effects)
 
 
 def render_sequence(scenario: Scenario, num_frames: Optional[int] = None, seed: Optional[int] = None,
-                    min_visible: float = 0.1, effects: bool = True) -> SyntheticSequence:
-    """Render a whole open-loop sequence in memory. Frames whose target is less than ``min_visible`` visible
-    get a NaN ground-truth row (absent)."""
+                    min_visible: float = 0.1, effects: bool = True, stride: int = 1) -> SyntheticSequence:
+    """Render a whole open-loop sequence in memory (every ``stride``-th of ``num_frames`` frames). Frames whose
+    target is less than ``min_visible`` visible get a NaN ground-truth row (absent)."""
     frames, boxes, vis, occ = [], [], [], []
-    for f in iter_open_loop(scenario, num_frames, seed, effects):
+    for f in iter_open_loop(scenario, num_frames, seed, effects, stride=stride):
         frames.append(f.image)
         tb = f.target
         boxes.append(tb.box_xywh if tb.box_xywh is not None and tb.visible_fraction >= min_visible

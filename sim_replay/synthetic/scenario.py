@@ -9,13 +9,12 @@ naming the file and the key (``targets[0].speeds: ...``).
 """
 from __future__ import annotations
 
-import dataclasses
-import difflib
 import sys
-import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional
+
+from tracker.strict_config import build_dataclass
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -134,61 +133,6 @@ class Scenario:
 
 
 # ----------------------------------------------------------------------------------------------- parsing
-def _build(cls: type, data: Any, where: str, errors: list[str]) -> Any:
-    if not isinstance(data, dict):
-        errors.append(f"{where or 'scenario'}: expected a table, got {type(data).__name__}")
-        return None
-    hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    for key in data:
-        if key not in fields:
-            close = difflib.get_close_matches(key, list(fields), n=1)
-            hint = f" (did you mean {close[0]}?)" if close else ""
-            errors.append(f"{where}{'.' if where else ''}{key}: unknown key{hint}")
-    kwargs = {}
-    for name, f in fields.items():
-        key = f"{where}{'.' if where else ''}{name}"
-        if name not in data:
-            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:  # type: ignore[misc]
-                errors.append(f"{key}: required key missing")
-            continue
-        kwargs[name] = _convert(data[name], hints[name], key, errors)
-    try:
-        return cls(**kwargs)
-    except TypeError:
-        return None
-
-
-def _convert(value: Any, tp: Any, key: str, errors: list[str]) -> Any:
-    origin = typing.get_origin(tp)
-    args = typing.get_args(tp)
-    if origin is typing.Union:
-        if value is None:
-            return None
-        return _convert(value, next(a for a in args if a is not type(None)), key, errors)
-    if dataclasses.is_dataclass(tp):
-        return _build(tp, value, key, errors)
-    if origin is list:
-        if not isinstance(value, list):
-            errors.append(f"{key}: expected a list, got {value!r}")
-            return []
-        return [_convert(v, args[0], f"{key}[{i}]", errors) for i, v in enumerate(value)]
-    if tp is bool:
-        if not isinstance(value, bool):
-            errors.append(f"{key}: expected true/false, got {value!r}")
-        return value
-    if tp in (int, float):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or (tp is int and not isinstance(value, int)):
-            errors.append(f"{key}: expected {'an integer' if tp is int else 'a number'}, got {value!r}")
-            return value
-        return tp(value)
-    if tp is str:
-        if not isinstance(value, str):
-            errors.append(f"{key}: expected a string, got {value!r}")
-        return value
-    return value
-
-
 def _check(s: Scenario, errors: list[str]) -> None:
     def need(cond: bool, key: str, msg: str) -> None:
         if not cond:
@@ -239,7 +183,7 @@ def _check(s: Scenario, errors: list[str]) -> None:
 def scenario_from_dict(data: dict, source: str = "<scenario>") -> Scenario:
     """Build and validate a :class:`Scenario`; all problems are reported together."""
     errors: list[str] = []
-    s = _build(Scenario, data, "", errors)
+    s = build_dataclass(Scenario, data, "", errors)
     if s is not None and not errors:
         _check(s, errors)
     if errors or s is None:

@@ -25,6 +25,11 @@ from tracker.models.variants import VariantConfig
 #: Inference modes (paper ablations). ``direct`` is the paper's default.
 INFERENCE_MODES: tuple[str, ...] = ("direct", "adaptive", "fixed", "full")
 
+#: Training-time similarity targets of the selection module: ``official`` (what the official code computes:
+#: the probes see the features *after* the selected block, because ``mid = x.detach()`` aliases ``x``) and
+#: ``paper`` (the paper's definition: cosine between the block-l* output and each later block applied to it).
+SIMILARITY_TARGETS: tuple[str, ...] = ("official", "paper")
+
 
 @dataclass
 class BackboneOutput:
@@ -116,6 +121,11 @@ class SGLATrackBackbone(nn.Module):
         if cfg.has_imagenet_head:
             self.head = nn.Linear(dim, 1000)
         self.MLP = SelectionMLP(cfg.num_tokens, cfg.selection_hidden, len(cfg.candidate_blocks))
+        #: Training only: which similarity target to compute (see :data:`SIMILARITY_TARGETS`).
+        self.similarity_target = "official"
+        #: Training only: probability that a sample runs a uniformly random candidate block instead of the
+        #: selected one (exploration against the selection collapsing onto one block; 0 = official).
+        self.explore_prob = 0.0
         self._init_weights()
 
     # ------------------------------------------------------------------ set-up
@@ -215,24 +225,33 @@ class SGLATrackBackbone(nn.Module):
                     blocks_run.append(k)
                     break
         else:
+            if self.similarity_target not in SIMILARITY_TARGETS:
+                raise ValueError(f"similarity_target must be one of {SIMILARITY_TARGETS}, got {self.similarity_target!r}")
+            block_out = x.detach().clone() if self.similarity_target == "paper" else None
+            run_block = selected
+            if self.explore_prob > 0:
+                explore = torch.rand(selected.shape, device=selected.device) < self.explore_prob
+                random_k = torch.randint(lstar, self.cfg.depth, selected.shape, device=selected.device)
+                run_block = torch.where(explore, random_k, selected)
             x = x.clone()
             for k in self.cfg.candidate_blocks:
-                rows = torch.nonzero(selected == k, as_tuple=True)[0]
+                rows = torch.nonzero(run_block == k, as_tuple=True)[0]
                 if rows.numel():
                     x[rows] = self._run(k, x[rows], rope)
                     blocks_run.append(k)
-            cos_tensor = self.layer_similarity(x, rope)
+            cos_tensor = self.layer_similarity(x if block_out is None else block_out, rope)
             blocks_run.extend(self.cfg.candidate_blocks)
         return BackboneOutput(tokens=self.norm(x), blocks_run=blocks_run, selected_block=selected, pro=pro,
                               mlp_in=mlp_in, cos_tensor=cos_tensor)
 
     @torch.no_grad()
     def layer_similarity(self, feats: torch.Tensor, rope: Optional[torch.Tensor] = None) -> torch.Tensor:
-        """Layer-wise similarity target of the official training code, (B, K).
+        """Layer-wise similarity scores, (B, K).
 
         ``cos[:, j] = mean_c cosine_similarity(f, block_{l*+j}(f), dim=1)``: cosine over the token axis for
-        each channel, averaged over channels. ``feats`` are the features *after* the selected block, which is
-        what the official code's aliased ``mid = x.detach()`` ends up holding.
+        each channel, averaged over channels. For the ``official`` target ``feats`` are the features *after*
+        the selected block (what the official code's aliased ``mid = x.detach()`` ends up holding); for the
+        ``paper`` target they are the block-l* output.
         """
         mid = feats.detach()
         cols = [F.cosine_similarity(mid, self._run(k, mid, rope), dim=1).mean(dim=1)

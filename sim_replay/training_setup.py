@@ -1,0 +1,185 @@
+"""The ``sglafollow train`` configuration file: training options, data sources with weights, validation.
+
+```toml
+[train]                       # tracker.training.trainer.TrainConfig
+epochs = 12
+samples_per_epoch = 1600
+batch_size = 16
+amp = "bf16"                  # off | bf16 | fp16 (CUDA)
+similarity_target = "paper"   # official | paper
+[train.optim]                 # lr, backbone_multiplier, weight_decay, lr_drop_epoch, lr_drop_factor, grad_clip_norm
+lr_drop_epoch = 10
+[train.sampling]              # max_interval, factors, sizes, jitter, flip/gray/brightness
+
+[[data]]
+format = "synthetic"          # synthetic | got10k | lasot | trackingnet | coco
+weight = 1.0
+scenes = 160                  # synthetic: random scenes with seeds first_seed .. first_seed + scenes - 1
+[[data]]
+format = "got10k"
+root = "/data/GOT-10k/train"
+weight = 1.0
+
+[validation]
+scenes = 12                   # held-out random scenes (seeds from 2000) for the held-out pair IoU
+sequences = ["straight_road", "turns", "occlusion_trees"]   # built-in scenarios: tracking AUC per epoch
+sequence_seed = 500
+sequence_frames = 120
+```
+
+Every problem (unknown key, bad value, missing data folder) is reported, naming file and key, before any
+work starts.
+"""
+from __future__ import annotations
+
+import dataclasses
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Optional
+
+import numpy as np
+
+from app.errors import UserError
+from tracker.strict_config import build_dataclass
+from tracker.training.trainer import TrainConfig
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+DATA_FORMATS = ("synthetic", "got10k", "lasot", "trackingnet", "coco")
+
+
+@dataclass
+class DataSpec:
+    """One training data source. ``root`` for the dataset formats; ``scenes``, ``first_seed``,
+    ``frames_per_scene``, ``frame_stride`` for ``synthetic`` (seeds >= 1000 by convention)."""
+
+    format: str
+    weight: float = 1.0
+    root: Optional[str] = None
+    scenes: int = 160
+    first_seed: int = 1000
+    frames_per_scene: int = 30
+    frame_stride: int = 4
+    coco_split: str = "train2017"
+
+
+@dataclass
+class ValidationSpec:
+    """Held-out data: ``scenes`` random scenes (seeds ``first_seed``..) for pair IoU; built-in scenario
+    ``sequences`` rendered with ``sequence_seed`` (``sequence_frames`` frames) for a tracking AUC per epoch."""
+
+    scenes: int = 12
+    first_seed: int = 2000
+    sequences: list[str] = field(default_factory=lambda: ["straight_road", "turns", "occlusion_trees"])
+    sequence_seed: int = 500
+    sequence_frames: int = 120
+
+
+@dataclass
+class TrainingFile:
+    train: TrainConfig = field(default_factory=TrainConfig)
+    data: list[DataSpec] = field(default_factory=lambda: [DataSpec("synthetic")])
+    validation: ValidationSpec = field(default_factory=ValidationSpec)
+    cache_dir: str = "results/training_cache"
+
+
+def load_training_file(path: Optional[str | Path]) -> TrainingFile:
+    """Read and validate a training configuration (``None``: the built-in synthetic-scene setup)."""
+    if path is None:
+        tf = TrainingFile()
+        source = "<built-in defaults>"
+    else:
+        p = Path(path)
+        if not p.is_file():
+            raise UserError(f"training configuration not found: {p}")
+        try:
+            data = tomllib.loads(p.read_text(encoding="utf-8"))
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raise UserError(f"training configuration {p}: not valid TOML: {exc}") from None
+        errors: list[str] = []
+        tf = build_dataclass(TrainingFile, data, "", errors)
+        if errors or tf is None:
+            raise UserError(f"training configuration {p}: " + "; ".join(errors))
+        source = str(p)
+    problems = [f"train.{e}" for e in tf.train.problems()]
+    for i, d in enumerate(tf.data):
+        k = f"data[{i}]"
+        if d.format not in DATA_FORMATS:
+            problems.append(f"{k}.format: unknown {d.format!r} (choose from {', '.join(DATA_FORMATS)})")
+        elif d.format != "synthetic":
+            if not d.root:
+                problems.append(f"{k}.root: required for format {d.format}")
+            elif not Path(d.root).is_dir():
+                problems.append(f"{k}.root: folder not found: {d.root}")
+        if not d.weight > 0:
+            problems.append(f"{k}.weight: must be > 0, got {d.weight}")
+        if d.format == "synthetic" and (d.scenes < 1 or d.frames_per_scene < 2 or d.frame_stride < 1):
+            problems.append(f"{k}: scenes >= 1, frames_per_scene >= 2 and frame_stride >= 1 are required")
+    if not tf.data:
+        problems.append("data: at least one [[data]] source is required")
+    from sim_replay.synthetic.scenario import builtin_scenarios
+
+    for i, name in enumerate(tf.validation.sequences):
+        if name not in builtin_scenarios():
+            problems.append(f"validation.sequences[{i}]: unknown built-in scenario {name!r}")
+    if problems:
+        raise UserError(f"training configuration {source}: " + "; ".join(problems))
+    return tf
+
+
+def build_sources(tf: TrainingFile, progress: bool = True) -> list[Any]:
+    """The weighted training sources (:class:`tracker.training.data.WeightedSource`)."""
+    from sim_replay.training_data import (benchmark_videos, coco_videos, render_synthetic_videos,
+                                          trackingnet_videos)
+    from tracker.training.data import WeightedSource
+
+    sources = []
+    for d in tf.data:
+        if d.format == "synthetic":
+            videos = render_synthetic_videos(range(d.first_seed, d.first_seed + d.scenes), d.frames_per_scene,
+                                             d.frame_stride, Path(tf.cache_dir), progress=progress)
+        elif d.format in ("got10k", "lasot"):
+            videos = benchmark_videos(d.format, Path(d.root))
+        elif d.format == "trackingnet":
+            videos = trackingnet_videos(Path(d.root))
+        else:
+            videos = coco_videos(Path(d.root), d.coco_split)
+        sources.append(WeightedSource(f"{d.format}", videos, d.weight))
+    return sources
+
+
+def build_validation(tf: TrainingFile, progress: bool = True) -> tuple[Any, Callable[[Any], dict[str, float]]]:
+    """Held-out pair sampler and the per-epoch tracking validation (success AUC on built-in scenarios)."""
+    from sim_replay.datasets import InMemorySequence
+    from sim_replay.evaluation.ope import evaluate_sequence
+    from sim_replay.synthetic.open_loop import render_sequence
+    from sim_replay.synthetic.scenario import load_scenario
+    from sim_replay.training_data import render_synthetic_videos
+    from tracker.sglatrack import SGLATrackTracker
+    from tracker.training.data import PairSampler, WeightedSource
+
+    v = tf.validation
+    val_videos = render_synthetic_videos(range(v.first_seed, v.first_seed + v.scenes), 30, 4, Path(tf.cache_dir),
+                                         progress=progress)
+    sampler = PairSampler([WeightedSource("validation", val_videos)], tf.train.sampling)
+    seqs = []
+    for name in v.sequences:
+        sc = dataclasses.replace(load_scenario(name), seed=v.sequence_seed)
+        r = render_sequence(sc, num_frames=v.sequence_frames)
+        seqs.append(InMemorySequence(name, r.frames, r.gt_boxes, fps=r.fps))
+
+    def validate(model: Any) -> dict[str, float]:
+        tracker = SGLATrackTracker(model)
+        aucs = []
+        for s in seqs:
+            tracker.initialize(s.frame(0), tuple(s.ground_truth[0]))
+            pred = [tuple(s.ground_truth[0])] + [tracker.track(s.frame(i)).box_xywh for i in range(1, s.num_frames)]
+            aucs.append(evaluate_sequence(np.asarray(pred), s.ground_truth, s.valid).auc)
+        model.train()
+        return {"val_auc": float(np.mean(aucs))} if aucs else {}
+
+    return sampler, validate
