@@ -23,6 +23,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "app.commands.config",
     "app.commands.track",
     "app.commands.model_info",
+    "app.commands.train",
     "app.commands.evaluate",
     "app.commands.benchmark",
     "app.commands.report",
