@@ -12,23 +12,35 @@
   not depend on which worker ran it or in which order (workers=1 and workers=N give the same files). OpenCV's
   MIL is not deterministic even run to run (its sampler is not seeded by ``cv2.setRNGSeed``), so its results
   vary slightly between any two runs.
+* On a Ray cluster with ``ray_address``: the same per-sequence function (:func:`compute_sequence`) runs as
+  Ray tasks (one CPU each, :mod:`sim_replay.ray_cluster`); tasks return their results and this process writes
+  the files, so the output folder needs to exist only here.
+* Through the link with ``through_link``: each sequence also runs the follow loop and sends setpoints over
+  MAVLink to a mocked autopilot (:mod:`sim_replay.link_replay`); its flight record and controller statistics
+  are written to ``<out>/link/<seq>_record.jsonl`` and ``<out>/link/<seq>.json`` (a sequence is complete only
+  when both exist, together with its result files).
 * FPS: frames tracked (frames 1..N-1) divided by the tracker's time on them, per sequence and over all
   sequences (from the time files, so resumed sequences count too).
 """
 from __future__ import annotations
 
 import concurrent.futures as cf
+import dataclasses
+import json
 import multiprocessing as mp
+import os
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Optional
+from typing import Any, Callable, Iterable, Iterator, Optional
 
 import numpy as np
 
 from sim_replay.datasets.errors import DatasetError
 from sim_replay.datasets.sequence import Dataset, Sequence
 from sim_replay.evaluation.results_io import is_complete, read_values, write_sequence_results
+from sim_replay.link_replay import ControlStats, LinkReplayConfig, track_through_link
 from tracker.errors import TrackerInputError
 from tracker.interface import Tracker
 from tracker.sglatrack import SGLATrackConfig
@@ -47,7 +59,11 @@ class BenchmarkConfig:
         seed: random seed set before each sequence (OpenCV, numpy, torch).
         tracker_factory: optional zero-argument callable building the tracker instead of ``tracker`` by name
             (for trackers outside :mod:`tracker.factory`); must be picklable (a module-level function) when
-            ``workers > 1``.
+            ``workers > 1`` or on Ray.
+        through_link: also run each sequence through the follow loop, the MAVLink link and a mocked autopilot
+            (``None``: tracking only).
+        ray_address: run the sequences as Ray tasks on this cluster (``ray.init(address=...)``: ``auto``,
+            ``ray://HOST:10001``, ``HOST:6379``, or ``local`` for a new local instance); ``None``: this machine.
     """
 
     tracker: str = "sglatrack"
@@ -57,11 +73,14 @@ class BenchmarkConfig:
     skip_bad: bool = False
     seed: int = 0
     tracker_factory: Optional[Callable[[], Tracker]] = None
+    through_link: Optional[LinkReplayConfig] = None
+    ray_address: Optional[str] = None
 
 
 @dataclass
 class SequenceRun:
-    """Outcome of one sequence: ``status`` is ``done`` (run now), ``resumed`` (already complete) or ``failed``."""
+    """Outcome of one sequence: ``status`` is ``done`` (run now), ``resumed`` (already complete) or ``failed``;
+    ``control``: the controller statistics of a run through the link (else None)."""
 
     name: str
     status: str
@@ -69,11 +88,25 @@ class SequenceRun:
     tracker_time_s: float = 0.0
     tracked_frames: int = 0
     error: Optional[str] = None
+    control: Optional[ControlStats] = None
 
     @property
     def fps(self) -> float:
         """Frames 1..N-1 per second of tracker time (NaN when nothing was timed)."""
         return self.tracked_frames / self.tracker_time_s if self.tracker_time_s > 0 else float("nan")
+
+
+@dataclass
+class SequenceOutput:
+    """What :func:`compute_sequence` returns (to this process, from a worker or a Ray task): the run, and when
+    it succeeded the per-frame ``boxes`` (N, 4) px, ``times`` (N,) s, ``scores`` (N,) and, through the link,
+    the flight record's text (``record_text``)."""
+
+    run: SequenceRun
+    boxes: Optional[np.ndarray] = None
+    times: Optional[np.ndarray] = None
+    scores: Optional[np.ndarray] = None
+    record_text: Optional[str] = None
 
 
 @dataclass
@@ -144,32 +177,122 @@ def track_sequence(sequence: Sequence, tracker: Tracker) -> tuple[np.ndarray, np
     return boxes, times, scores
 
 
-def run_sequence(sequence: Sequence, out_dir: Path, config: BenchmarkConfig) -> SequenceRun:
-    """Run (or resume) one sequence and write its result files in ``out_dir``.
+def link_files(out_dir: Path, name: str) -> tuple[Path, Path]:
+    """``(flight record, controller statistics)`` files of a run through the link."""
+    return out_dir / "link" / f"{name}_record.jsonl", out_dir / "link" / f"{name}.json"
 
-    Raises :class:`DatasetError` for unreadable frames / an unusable init box unless ``config.skip_bad``.
+
+def _resumable(sequence: Sequence, out_dir: Path, config: BenchmarkConfig) -> Optional[SequenceRun]:
+    """The run of an already complete sequence (result files, and the link files when asked), else None."""
+    if not is_complete(out_dir, sequence.name, sequence.num_frames):
+        return None
+    control = None
+    if config.through_link is not None:
+        record, stats = link_files(out_dir, sequence.name)
+        if not (record.is_file() and stats.is_file()):
+            return None
+        try:
+            control = ControlStats.from_dict(json.loads(stats.read_text(encoding="utf-8")))
+        except (ValueError, TypeError, KeyError):
+            return None  # unreadable or from another version: run again
+    times = read_values(out_dir / f"{sequence.name}_time.txt")
+    return SequenceRun(sequence.name, "resumed", sequence.num_frames, float(times[1:].sum()), len(times) - 1,
+                       control=control)
+
+
+def compute_sequence(sequence: Sequence, config: BenchmarkConfig) -> SequenceOutput:
+    """Run one sequence (one-pass, and through the link when configured); writes nothing.
+
+    The per-sequence function of every execution mode (this process, worker processes, Ray tasks). Raises
+    :class:`DatasetError` for unreadable frames / an unusable init box unless ``config.skip_bad``.
     """
-    if is_complete(out_dir, sequence.name, sequence.num_frames):
-        times = read_values(out_dir / f"{sequence.name}_time.txt")
-        return SequenceRun(sequence.name, "resumed", sequence.num_frames, float(times[1:].sum()), len(times) - 1)
     _seed_everything(config.seed)
     try:
-        boxes, times, scores = track_sequence(sequence, _tracker_for(config))
+        tracker = _tracker_for(config)
+        if config.through_link is None:
+            boxes, times, scores = track_sequence(sequence, tracker)
+            control, record_text = None, None
+        else:
+            with tempfile.TemporaryDirectory(prefix="sglafollow-link-") as tmp:
+                record = Path(tmp) / "record.jsonl"
+                boxes, times, scores, control = track_through_link(sequence, tracker, config.tracker, record,
+                                                                   config.through_link)
+                record_text = record.read_text(encoding="utf-8")
     except (DatasetError, TrackerInputError) as exc:
         message = str(exc) if isinstance(exc, DatasetError) else f"sequence {sequence.name}: {exc}"
         if not config.skip_bad:
             raise DatasetError(message, sequence.name) from None
-        return SequenceRun(sequence.name, "failed", sequence.num_frames, error=message)
-    write_sequence_results(out_dir, sequence.name, boxes, times, scores)
-    return SequenceRun(sequence.name, "done", sequence.num_frames, float(times[1:].sum()), len(times) - 1)
+        return SequenceOutput(SequenceRun(sequence.name, "failed", sequence.num_frames, error=message))
+    run = SequenceRun(sequence.name, "done", sequence.num_frames, float(times[1:].sum()), len(times) - 1,
+                      control=control)
+    return SequenceOutput(run, boxes, times, scores, record_text)
 
 
-def _init_worker() -> None:
+def write_output(out_dir: Path, output: SequenceOutput) -> SequenceRun:
+    """Write a computed sequence's files (link files first, the box file last) and return its run."""
+    run = output.run
+    if run.status != "done":
+        return run
+    if output.record_text is not None and run.control is not None:
+        record, stats = link_files(out_dir, run.name)
+        record.parent.mkdir(parents=True, exist_ok=True)
+        record.write_text(output.record_text, encoding="utf-8")
+        run.control = dataclasses.replace(run.control, record=str(record))
+        tmp = stats.with_name(stats.name + ".tmp")
+        tmp.write_text(json.dumps(run.control.to_dict(), indent=1) + "\n", encoding="utf-8")
+        os.replace(tmp, stats)
+    write_sequence_results(out_dir, run.name, output.boxes, output.times, output.scores)
+    return run
+
+
+def run_sequence(sequence: Sequence, out_dir: Path, config: BenchmarkConfig) -> SequenceRun:
+    """Run (or resume) one sequence in this process and write its files in ``out_dir``."""
+    resumed = _resumable(sequence, out_dir, config)
+    return resumed if resumed is not None else write_output(out_dir, compute_sequence(sequence, config))
+
+
+DATASET_MARKER = "dataset.json"
+
+
+def check_dataset_identity(out_dir: Path, identity: dict[str, Any]) -> None:
+    """Guard resumption: ``<out>/dataset.json`` records the dataset a result folder was made from (format and
+    reader options, e.g. the synthetic seed and frame cap); a folder made from another one is an error instead of
+    silently resuming other frames' results. Writes the file when absent."""
+    path = out_dir / DATASET_MARKER
+    if path.is_file():
+        try:
+            found = json.loads(path.read_text(encoding="utf-8"))
+        except ValueError:
+            raise DatasetError(f"{path}: not valid JSON; delete it or use another --out folder") from None
+        if found != identity:
+            raise DatasetError(f"--out {out_dir} holds results of another dataset ({json.dumps(found)}), not of "
+                               f"{json.dumps(identity)}; use another --out folder (results are resumed per folder)")
+        return
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(identity) + "\n", encoding="utf-8")
+
+
+def init_worker() -> None:
+    """One torch thread and one OpenCV thread (each worker process / Ray task runs one sequence at a time)."""
     import cv2
     import torch
 
     torch.set_num_threads(1)
     cv2.setNumThreads(1)
+
+
+def _on_pool(sequences: list[Sequence], config: BenchmarkConfig) -> Iterator[SequenceOutput]:
+    """:func:`compute_sequence` in ``config.workers`` processes, yielded in completion order."""
+    with cf.ProcessPoolExecutor(max_workers=min(config.workers, len(sequences)),
+                                mp_context=mp.get_context("spawn"), initializer=init_worker) as pool:
+        futures = [pool.submit(compute_sequence, seq, config) for seq in sequences]
+        try:
+            for fut in cf.as_completed(futures):
+                yield fut.result()
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            raise
 
 
 def run_benchmark(dataset: Dataset, out_dir: Path, config: BenchmarkConfig,
@@ -189,26 +312,25 @@ def run_benchmark(dataset: Dataset, out_dir: Path, config: BenchmarkConfig,
         if on_sequence is not None:
             on_sequence(run)
 
-    if config.workers == 1:
+    todo = []
+    for seq in dataset:
+        resumed = _resumable(seq, out_dir, config)
+        if resumed is not None:
+            done(resumed)
+        else:
+            todo.append(seq)
+    outputs: Iterable[SequenceOutput]
+    if not todo:
+        outputs = ()
+    elif config.ray_address is not None:
+        from sim_replay.ray_cluster import run_on_ray
+
+        outputs = run_on_ray(config.ray_address, todo, config)
+    elif config.workers == 1:
         _tracker_for(config)  # fail early on a bad tracker name / checkpoint
-        for seq in dataset:
-            done(run_sequence(seq, out_dir, config))
+        outputs = (compute_sequence(seq, config) for seq in todo)
     else:
-        todo = []
-        for seq in dataset:
-            if is_complete(out_dir, seq.name, seq.num_frames):
-                done(run_sequence(seq, out_dir, config))
-            else:
-                todo.append(seq)
-        if todo:
-            with cf.ProcessPoolExecutor(max_workers=min(config.workers, len(todo)),
-                                        mp_context=mp.get_context("spawn"), initializer=_init_worker) as pool:
-                futures = [pool.submit(run_sequence, seq, out_dir, config) for seq in todo]
-                try:
-                    for fut in cf.as_completed(futures):
-                        done(fut.result())
-                except BaseException:
-                    for f in futures:
-                        f.cancel()
-                    raise
+        outputs = _on_pool(todo, config)
+    for output in outputs:
+        done(write_output(out_dir, output))
     return BenchmarkSummary([runs[s.name] for s in dataset if s.name in runs])

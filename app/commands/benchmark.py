@@ -2,7 +2,11 @@
 
 Results go to ``--out DIR`` in the toolkit format (``<seq>.txt``, ``<seq>_time.txt``, ``<seq>_score.txt``).
 Finished sequences in ``DIR`` are not run again (resume after an interruption by re-running the command).
-``--workers N`` runs N sequences in parallel processes, one torch thread each.
+``--workers N`` runs N sequences in parallel processes, one torch thread each; ``--ray-address ADDRESS`` runs
+them as Ray tasks on a cluster (optional package: ``pip install sglafollow[cluster]``).
+``--through-link`` also runs the follow loop on every sequence and sends its setpoints over MAVLink to a mocked
+autopilot (open loop), reporting what the follow controller would have done.
+``--dataset synthetic`` renders the synthetic scenarios (no download; ``--seed``, ``--max-frames``).
 """
 from __future__ import annotations
 
@@ -11,7 +15,7 @@ import math
 import sys
 from pathlib import Path
 
-from app.commands.dataset_options import add_dataset_arguments, load_from_args, output_report
+from app.commands.dataset_options import add_dataset_arguments, dataset_options, load_from_args, output_report
 from app.errors import UserError
 from tracker.factory import TRACKER_NAMES
 from tracker.models import INFERENCE_MODES
@@ -28,22 +32,54 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--device", default="cpu", help="cpu (default) or cuda")
     p.add_argument("--out", required=True, metavar="DIR", help="result folder (resumable)")
     p.add_argument("--workers", type=int, default=1, metavar="N", help="parallel processes (default 1)")
+    p.add_argument("--ray-address", metavar="ADDRESS",
+                   help="run sequences as Ray tasks on this cluster (auto, HOST:6379, ray://HOST:10001, or local)")
+    p.add_argument("--through-link", action="store_true",
+                   help="also run the follow loop and send its setpoints over MAVLink to a mocked autopilot")
+    p.add_argument("--config", metavar="FILE",
+                   help="control configuration for --through-link (TOML/YAML, see `sglafollow config`)")
     p.set_defaults(func=run)
 
 
+def _link_config(args: argparse.Namespace):
+    from control.config import ControlConfig
+    from control.config_io import load_config
+    from control.errors import ConfigError
+    from sim_replay.link_replay import LinkReplayConfig
+
+    if not args.through_link:
+        if args.config:
+            raise UserError("--config is the control configuration of --through-link; give --through-link too")
+        return None
+    try:
+        control = load_config(args.config) if args.config else ControlConfig()
+    except ConfigError as exc:
+        raise UserError(str(exc)) from None
+    return LinkReplayConfig(control=control)
+
+
 def run(args: argparse.Namespace) -> int:
-    from sim_replay.benchmark import BenchmarkConfig, SequenceRun, run_benchmark
+    from sim_replay.benchmark import BenchmarkConfig, SequenceRun, check_dataset_identity, run_benchmark
     from sim_replay.evaluation.report import evaluate_results
+    from sim_replay.link_replay import format_control_table
+    from sim_replay.ray_cluster import require_ray
     from tracker.sglatrack import SGLATrackConfig
 
     if args.workers < 1:
         raise UserError(f"--workers must be at least 1, got {args.workers}")
+    if args.ray_address is not None:
+        if args.workers != 1:
+            raise UserError("--workers and --ray-address exclude each other (Ray schedules the sequences itself)")
+        require_ray()
+    link = _link_config(args)
     dataset = load_from_args(args)
     config = BenchmarkConfig(tracker=args.tracker, checkpoint=args.checkpoint,
                              tracker_config=SGLATrackConfig(variant=args.variant, mode=args.mode,
                                                             device=args.device),
-                             workers=args.workers, skip_bad=args.skip_bad)
+                             workers=args.workers, skip_bad=args.skip_bad, through_link=link,
+                             ray_address=args.ray_address)
     out = Path(args.out)
+    check_dataset_identity(out, {"format": args.dataset, "options": dataset_options(args)})
     total = len(dataset)
     count = [0]
 
@@ -66,5 +102,11 @@ def run(args: argparse.Namespace) -> int:
              "runs": [{"sequence": r.name, "status": r.status, "num_frames": r.num_frames,
                        "fps": r.fps if math.isfinite(r.fps) else None, "error": r.error} for r in summary.runs],
              "skipped_sequences": dict(dataset.skipped) | {r.name: r.error for r in summary.failed}}
+    controlled = [(r.name, r.control) for r in summary.finished if r.control is not None]
+    if link is not None:
+        extra["through_link"] = {name: c.to_dict() for name, c in controlled}
     output_report(report, args, extra)
+    if link is not None and not args.json:
+        print()
+        print(format_control_table(controlled))
     return 0

@@ -12,10 +12,16 @@ from sim_replay.evaluation.report import EvaluationReport, format_tables
 
 
 def add_dataset_arguments(p: argparse.ArgumentParser) -> None:
-    """``--dataset``, ``--root``, ``--sequences``, ``--skip-bad``, ``--invalid-gt``, ``--json``, ``--plots``."""
+    """``--dataset``, ``--root``, ``--seed``, ``--max-frames``, ``--sequences``, ``--skip-bad``, ``--invalid-gt``,
+    ``--json``, ``--plots``."""
     p.add_argument("--dataset", required=True, metavar="FORMAT",
                    help=f"dataset format: {', '.join(FORMATS)}")
-    p.add_argument("--root", metavar="DIR", help="dataset folder (layouts: docs/benchmarks.md)")
+    p.add_argument("--root", metavar="DIR", help="dataset folder (layouts: docs/benchmarks.md); synthetic: a "
+                                                 "folder of scenario .toml files (default: the built-in scenarios)")
+    p.add_argument("--seed", type=int, metavar="N",
+                   help="synthetic only: render seed (default 0; seeds >= 1000 are for training data)")
+    p.add_argument("--max-frames", type=int, metavar="N",
+                   help="synthetic only: at most N frames per sequence (default: the scenario's whole duration)")
     p.add_argument("--sequences", nargs="+", metavar="NAME", help="only these sequences")
     p.add_argument("--skip-bad", action="store_true",
                    help="report and skip malformed sequences instead of stopping")
@@ -37,7 +43,23 @@ def load_from_args(args: argparse.Namespace) -> Dataset:
     def skipped(name: str, reason: str) -> None:
         print(f"skipped sequence {name}: {reason}", file=sys.stderr)
 
-    return load_dataset(args.dataset, args.root, sequences=args.sequences, skip_bad=args.skip_bad, on_skip=skipped)
+    return load_dataset(args.dataset, args.root, sequences=args.sequences, skip_bad=args.skip_bad, on_skip=skipped,
+                        options=dataset_options(args))
+
+
+def dataset_options(args: argparse.Namespace) -> dict[str, int]:
+    """The reader options given on the command line (``--seed``, ``--max-frames``); an error for a format
+    that takes none of them."""
+    from sim_replay.datasets import FORMAT_OPTIONS
+    from sim_replay.datasets.errors import DatasetError
+
+    given = {"seed": ("--seed", args.seed), "max_frames": ("--max-frames", args.max_frames)}
+    options = {key: value for key, (_, value) in given.items() if value is not None}
+    for key in options:
+        if key not in FORMAT_OPTIONS.get(args.dataset, ()):
+            takes = [f for f, k in FORMAT_OPTIONS.items() if key in k]
+            raise DatasetError(f"{given[key][0]} applies only to --dataset {' / '.join(takes)}, not {args.dataset}")
+    return options
 
 
 def output_report(report: EvaluationReport, args: argparse.Namespace, extra: dict | None = None) -> None:

@@ -3,18 +3,21 @@
 ``load_dataset(format, root)`` reads any format of :data:`FORMATS`. Adding a format is one entry in
 :data:`FORMATS`: a callable ``reader(root: Path | None) -> list[SequenceEntry]`` that lists the sequences, each
 with a ``build()`` returning a :class:`Sequence` (``ImageFileSequence`` for image files, ``InMemorySequence``
-for generated frames) and raising :class:`DatasetError` when that sequence is malformed.
+for generated frames) and raising :class:`DatasetError` when that sequence is malformed. A format with options
+(``synthetic``: ``seed``, ``max_frames``) lists them in :data:`FORMAT_OPTIONS`; they reach its reader as keyword
+arguments.
 """
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Callable, Collection, Optional
+from typing import Any, Callable, Collection, Mapping, Optional
 
 from sim_replay.datasets.errors import DatasetError
 from sim_replay.datasets.folder_layouts import read_dtb70, read_got10k, read_lasot, read_otb
 from sim_replay.datasets.paired_layouts import read_uavdt, read_uavtrack112, read_visdrone
 from sim_replay.datasets.registry_types import DatasetReader, SequenceEntry
 from sim_replay.datasets.sequence import Dataset, ImageFileSequence, InMemorySequence, Sequence, sanitize_boxes
+from sim_replay.datasets.synthetic import read_synthetic
 from sim_replay.datasets.uav123 import read_uav123, read_uav123_10fps
 
 #: Format name -> reader. Every command's ``--dataset`` choices come from here.
@@ -29,14 +32,21 @@ FORMATS: dict[str, DatasetReader] = {
     "got10k": read_got10k,
     "lasot": read_lasot,
     "otb": read_otb,
+    "synthetic": read_synthetic,
 }
 
-__all__ = ["FORMATS", "Dataset", "DatasetError", "DatasetReader", "ImageFileSequence", "InMemorySequence",
+#: Format name -> the options its reader takes (keyword arguments); formats not listed take none.
+FORMAT_OPTIONS: dict[str, tuple[str, ...]] = {
+    "synthetic": ("seed", "max_frames"),
+}
+
+__all__ = ["FORMATS", "FORMAT_OPTIONS", "Dataset", "DatasetError", "DatasetReader", "ImageFileSequence", "InMemorySequence",
            "Sequence", "SequenceEntry", "load_dataset", "sanitize_boxes"]
 
 
 def load_dataset(format: str, root: Optional[str | Path], sequences: Optional[Collection[str]] = None,
-                 skip_bad: bool = False, on_skip: Optional[Callable[[str, str], None]] = None) -> Dataset:
+                 skip_bad: bool = False, on_skip: Optional[Callable[[str, str], None]] = None,
+                 options: Optional[Mapping[str, Any]] = None) -> Dataset:
     """Read dataset ``format`` from ``root``.
 
     Args:
@@ -46,12 +56,19 @@ def load_dataset(format: str, root: Optional[str | Path], sequences: Optional[Co
         skip_bad: leave out malformed sequences (recorded in ``Dataset.skipped`` and passed to ``on_skip``)
             instead of raising :class:`DatasetError`.
         on_skip: called with ``(sequence name, reason)`` for each skipped sequence.
+        options: reader options (see :data:`FORMAT_OPTIONS`); one the format does not take is an error.
     """
     reader = FORMATS.get(format)
     if reader is None:
         raise DatasetError(f"unknown dataset format {format!r}; choose one of: {', '.join(FORMATS)}")
+    options = dict(options or {})
+    unknown_options = [k for k in options if k not in FORMAT_OPTIONS.get(format, ())]
+    if unknown_options:
+        takes = ", ".join(FORMAT_OPTIONS.get(format, ())) or "none"
+        raise DatasetError(f"dataset format {format}: unknown option(s) {', '.join(unknown_options)} "
+                           f"(options of {format}: {takes})")
     root_path = Path(root).expanduser() if root is not None else None
-    entries = reader(root_path)
+    entries = reader(root_path, **options)
     if sequences is not None:
         wanted = list(dict.fromkeys(sequences))
         known = {e.name for e in entries}

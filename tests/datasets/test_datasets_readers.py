@@ -21,9 +21,9 @@ def _check_sequence(seq, n):
     assert abs(int(img[3, 3, 0]) - 255) < 8 and abs(int(img[3, 3, 2]) - n) < 8
 
 
-def test_every_issue_format_except_synthetic_is_registered():
+def test_every_issue_format_is_registered():
     assert set(FORMATS) == {"uav123", "uav123_10fps", "dtb70", "uavdt", "uavtrack112", "uavtrack112_l",
-                            "visdrone", "got10k", "lasot", "otb"}
+                            "visdrone", "got10k", "lasot", "otb", "synthetic"}
 
 
 def test_otb_and_dtb70(layouts):

@@ -1,0 +1,78 @@
+"""Benchmark sequences as Ray tasks (``sglafollow benchmark --ray-address ADDRESS``).
+
+Each sequence is one Ray task (one CPU) running :func:`sim_replay.benchmark.compute_sequence`, the same function
+the local worker processes run; the task returns boxes, times, scores (and the flight record through the link)
+and the calling process writes the files. What the cluster needs: this project installed on every node (the
+same version), and the sequences' image files readable at the same paths on every node (synthetic sequences
+travel as their recipe and are re-rendered by the task). Ray is optional: ``pip install sglafollow[cluster]``.
+"""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any, Iterator
+
+from app.errors import UserError
+from sim_replay.datasets.sequence import Sequence
+
+if TYPE_CHECKING:
+    from sim_replay.benchmark import BenchmarkConfig, SequenceOutput
+
+INSTALL_HINT = "pip install sglafollow[cluster]  (or: pip install 'ray>=2.9')"
+
+
+def require_ray() -> Any:
+    """The ``ray`` module, or a :class:`UserError` naming the missing package and the extra to install."""
+    try:
+        import ray
+    except ImportError:
+        raise UserError(f"--ray-address needs the Python package 'ray', which is not installed; install it with: "
+                        f"{INSTALL_HINT}") from None
+    return ray
+
+
+def _task(sequence: Sequence, config: "BenchmarkConfig") -> tuple[str, Any]:
+    """Body of a Ray task: ``("ok", SequenceOutput)``, or ``("error", message, sequence)`` for a user error (so
+    it reaches the caller as a clean message rather than a remote traceback)."""
+    from sim_replay.benchmark import compute_sequence, init_worker
+
+    init_worker()
+    try:
+        return "ok", compute_sequence(sequence, config)
+    except UserError as exc:
+        return "error", (str(exc), getattr(exc, "sequence", None))
+
+
+def run_on_ray(address: str, sequences: list[Sequence], config: "BenchmarkConfig") -> Iterator["SequenceOutput"]:
+    """Run ``sequences`` on the Ray cluster at ``address`` and yield their outputs in completion order.
+
+    ``address`` is passed to ``ray.init``: ``auto`` (the cluster this machine belongs to), ``HOST:6379``,
+    ``ray://HOST:10001`` (Ray Client), or ``local`` (start a new Ray instance on this machine). A Ray session
+    this function starts is shut down at the end; one already running in the process is kept. The first error
+    cancels the tasks not yet finished.
+    """
+    from sim_replay.datasets.errors import DatasetError
+
+    ray = require_ray()
+    started = not ray.is_initialized()
+    if started:
+        kwargs: dict[str, Any] = {"include_dashboard": False} if address == "local" else {}
+        try:
+            ray.init(address=address, log_to_driver=False, **kwargs)
+        except (ConnectionError, ValueError, RuntimeError) as exc:
+            raise UserError(f"--ray-address {address}: cannot connect to a Ray cluster: {exc}") from None
+    try:
+        remote = ray.remote(num_cpus=1)(_task)
+        pending = [remote.remote(seq, config) for seq in sequences]
+        try:
+            while pending:
+                ready, pending = ray.wait(pending, num_returns=1)
+                kind, value = ray.get(ready[0])
+                if kind == "error":
+                    raise DatasetError(*value)
+                yield value
+        except BaseException:
+            for ref in pending:
+                ray.cancel(ref, force=True)
+            raise
+    finally:
+        if started:
+            ray.shutdown()
