@@ -124,7 +124,8 @@ def control_for_scenario(base: ControlConfig, scenario: Scenario) -> ControlConf
                            f"scenario {scenario.name}")
 
 
-def _free_udp_port() -> int:
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 that is free right now (for a mock autopilot)."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
@@ -154,7 +155,8 @@ class _Placement:
         return float(w[0]), float(w[1])
 
 
-def _wait(predicate: Callable[[], bool], timeout_s: float, what: str) -> None:
+def wait_for(predicate: Callable[[], bool], timeout_s: float, what: str) -> None:
+    """Poll ``predicate`` every 10 ms; :class:`LinkError` naming ``what`` after ``timeout_s`` seconds."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if predicate():
@@ -172,7 +174,7 @@ def fly(scenario: Scenario, tracker: Tracker, tracker_name: str, control: Contro
     link: Optional[AutopilotLink] = None
     try:
         if options.connect is None:
-            port = _free_udp_port()
+            port = free_udp_port()
             faults = FaultConfig()
             mock = MockAutopilot(MockConfig(personality=options.personality, listen=(f"udpin:127.0.0.1:{port}",),
                                             speedup=options.speedup, faults=faults)).start()
@@ -208,7 +210,7 @@ def _take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scen
     if link.gimbal.protocol in ("v2", "legacy"):
         link.gimbal.set_angles(math.radians(scenario.vehicle.gimbal_pitch_deg), 0.0)
         target = math.radians(scenario.vehicle.gimbal_pitch_deg)
-        _wait(lambda: link.telemetry.gimbal_pitch_rad is not None and abs(link.telemetry.gimbal_pitch_rad - target) < 0.02,
+        wait_for(lambda: link.telemetry.gimbal_pitch_rad is not None and abs(link.telemetry.gimbal_pitch_rad - target) < 0.02,
               20.0, "the gimbal to reach its start angle")
     if kind is AutopilotKind.PX4:
         # PX4 accepts OFFBOARD only after setpoints have streamed (> 2 Hz) for about 1 s.
@@ -217,7 +219,7 @@ def _take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scen
             for _ in range(16):
                 t += 0.1
                 mock.run_until(t)
-                _wait(lambda: mock.sim_time_s >= t - 1e-6, 10.0, "the simulation clock")
+                wait_for(lambda: mock.sim_time_s >= t - 1e-6, 10.0, "the simulation clock")
                 link.offer_offboard()
                 time.sleep(0.005)
         else:
@@ -228,7 +230,7 @@ def _take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scen
         sim.set_mode("OFFBOARD")
         if mock is not None:
             mock.run_until(None)
-    _wait(lambda: link.can_command.ok, 20.0, f"the follow mode to be active (mode {link.telemetry.mode})")
+    wait_for(lambda: link.can_command.ok, 20.0, f"the follow mode to be active (mode {link.telemetry.mode})")
 
 
 def _pose_from_mock(mock: MockAutopilot, placement: _Placement) -> tuple[CameraPose, float]:
@@ -283,7 +285,7 @@ def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement
             t_s = k / fps
             if mock is not None:
                 mock.run_until(t0_sim + t_s)
-                _wait(lambda: mock.sim_time_s >= t0_sim + t_s - 1e-6, 10.0, "the simulation clock")
+                wait_for(lambda: mock.sim_time_s >= t0_sim + t_s - 1e-6, 10.0, "the simulation clock")
                 time.sleep(0.002)  # let the last telemetry of this instant reach the link
             else:
                 lag = t0_wall + t_s - time.monotonic()

@@ -42,7 +42,7 @@ from app.mavlink.link import AutopilotLink
 from control.config import ControlConfig
 from control.config_io import config_to_dict
 from control.follow import Follower
-from sim_replay.closed_loop import REPLAY_STREAM_RATES_HZ, _free_udp_port, _wait, control_for_scenario
+from sim_replay.closed_loop import REPLAY_STREAM_RATES_HZ, control_for_scenario, free_udp_port, wait_for
 from sim_replay.datasets.errors import DatasetError
 from sim_replay.datasets.sequence import Sequence
 from sim_replay.datasets.synthetic import SyntheticSequence
@@ -197,7 +197,7 @@ def _geometry(sequence: Sequence, config: LinkReplayConfig) -> tuple[ControlConf
 def _start_vehicle(config: LinkReplayConfig, control: ControlConfig, height_m: float,
                    gimbal_pitch_deg: float) -> tuple[MockAutopilot, AutopilotLink]:
     """A mock airborne in GUIDED at ``height_m`` and the app's link to it, gimbal at its start angle."""
-    port = _free_udp_port()
+    port = free_udp_port()
     rates = dict(DEFAULT_TELEMETRY_RATES_HZ, HEARTBEAT=config.heartbeat_rate_hz)
     mock = MockAutopilot(MockConfig(personality="ardupilot", listen=(f"udpin:127.0.0.1:{port}",),
                                     speedup=config.speedup, telemetry_rates_hz=rates,
@@ -215,10 +215,10 @@ def _start_vehicle(config: LinkReplayConfig, control: ControlConfig, height_m: f
         if link.gimbal.protocol in ("v2", "legacy"):
             target = math.radians(gimbal_pitch_deg)
             link.gimbal.set_angles(target, 0.0)
-            _wait(lambda: link.telemetry.gimbal_pitch_rad is not None
+            wait_for(lambda: link.telemetry.gimbal_pitch_rad is not None
                   and abs(link.telemetry.gimbal_pitch_rad - target) < 0.02, config.setup_timeout_s,
                   "the gimbal to reach its start angle")
-        _wait(lambda: link.can_command.ok, config.setup_timeout_s,
+        wait_for(lambda: link.can_command.ok, config.setup_timeout_s,
               f"the mock to be airborne in GUIDED (mode {link.telemetry.mode})")
     except BaseException:
         link.close()
@@ -263,7 +263,7 @@ def track_through_link(sequence: Sequence, tracker: Tracker, tracker_name: str, 
         for i in range(1, n):
             t_s = i / sequence.fps
             mock.run_until(t0_sim + t_s)
-            _wait(lambda: mock.sim_time_s >= t0_sim + t_s - 1e-6, 10.0, "the simulation clock")
+            wait_for(lambda: mock.sim_time_s >= t0_sim + t_s - 1e-6, 10.0, "the simulation clock")
             time.sleep(0.002)  # let the telemetry of this instant reach the link
             image = sequence.frame(i)
             gt = sequence.ground_truth[i]

@@ -66,6 +66,8 @@ class TrainConfig:
         val_pairs: held-out pairs scored after every epoch (mean IoU, selected-block distribution).
         log_every: steps between progress lines.
         init_checkpoint: ImageNet DeiT/ViT weights to start the backbone from (None: from scratch).
+        torch_threads: CPU threads for torch (0: torch's default). On a CPU shared with other work use 1:
+            oversubscribed OpenMP threads slow training down several times.
     """
 
     variant: str = "deit"
@@ -82,6 +84,7 @@ class TrainConfig:
     val_pairs: int = 64
     log_every: int = 10
     init_checkpoint: Optional[str] = None
+    torch_threads: int = 0
     optim: OptimConfig = field(default_factory=OptimConfig)
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
 
@@ -105,6 +108,8 @@ class TrainConfig:
             p.append(f"similarity_target: must be one of {SIMILARITY_TARGETS}, got {self.similarity_target!r}")
         if not 0.0 <= self.explore_prob <= 1.0:
             p.append(f"explore_prob: must be in [0, 1], got {self.explore_prob}")
+        if self.torch_threads < 0:
+            p.append(f"torch_threads: must be >= 0, got {self.torch_threads}")
         if not 0.0 <= self.drop_path_rate < 1.0:
             p.append(f"drop_path_rate: must be in [0, 1), got {self.drop_path_rate}")
         o = self.optim
@@ -160,6 +165,8 @@ class Trainer:
             torch.distributed.init_process_group(backend)
             if self.device.type == "cuda":
                 self.device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
+        if config.torch_threads > 0:
+            torch.set_num_threads(config.torch_threads)
         torch.manual_seed(config.seed)
         self.model = build_sglatrack(config.variant, drop_path_rate=config.drop_path_rate).to(self.device)
         if init is not None:
