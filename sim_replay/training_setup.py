@@ -33,7 +33,6 @@ work starts.
 from __future__ import annotations
 
 import dataclasses
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Optional
@@ -41,13 +40,8 @@ from typing import Any, Callable, Optional
 import numpy as np
 
 from app.errors import UserError
-from tracker.strict_config import build_dataclass
+from tracker.strict_config import build_dataclass, read_toml
 from tracker.training.trainer import TrainConfig
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 DATA_FORMATS = ("synthetic", "got10k", "lasot", "trackingnet", "coco")
 
@@ -94,12 +88,7 @@ def load_training_file(path: Optional[str | Path]) -> TrainingFile:
         source = "<built-in defaults>"
     else:
         p = Path(path)
-        if not p.is_file():
-            raise UserError(f"training configuration not found: {p}")
-        try:
-            data = tomllib.loads(p.read_text(encoding="utf-8"))
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise UserError(f"training configuration {p}: not valid TOML: {exc}") from None
+        data = read_toml(p, "training configuration", UserError)
         errors: list[str] = []
         tf = build_dataclass(TrainingFile, data, "", errors)
         if errors or tf is None:

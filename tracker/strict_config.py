@@ -4,8 +4,25 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import sys
 import typing
-from typing import Any
+from pathlib import Path
+from typing import Any, Callable
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10 fallback
+    import tomli as tomllib
+
+
+def read_toml(path: Path, what: str, error: Callable[[str], Exception]) -> dict[str, Any]:
+    """Parse a TOML file; ``error(message)`` builds the exception raised for a missing or invalid file."""
+    if not path.is_file():
+        raise error(f"{what} not found: {path}")
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise error(f"{what} {path}: not valid TOML: {exc}") from None
 
 
 def build_dataclass(cls: type, data: Any, where: str, errors: list[str]) -> Any:

@@ -87,14 +87,20 @@ def _make_tracker(args: argparse.Namespace):
     from tracker.classical import available_classical_trackers
     from tracker.factory import create_tracker
 
+    from tracker.weights import project_weights
+
     name = args.tracker or ("sglatrack" if args.checkpoint else None)
     note = ""
+    checkpoint = args.checkpoint
+    if name in (None, "sglatrack") and checkpoint is None and project_weights() is not None:
+        name, checkpoint = "sglatrack", str(project_weights())
+        note = "tracker: SGLATrack-DeiT* with the project's weights (trained on synthetic aerial scenes)"
     if name is None:
         have = available_classical_trackers()
         name = next(n for n in ("csrt", "kcf", "mil") if n in have)
         note = (f"tracker: {name.upper()} (classical), because no SGLATrack checkpoint was given; "
                 "pass --checkpoint CKPT to fly the SGLATrack core")
-    return create_tracker(name, checkpoint=args.checkpoint), name, note
+    return create_tracker(name, checkpoint=checkpoint), name, note
 
 
 def _fly(args: argparse.Namespace, scenario) -> int:

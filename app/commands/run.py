@@ -32,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="camera: device index, video file, rtsp:// URL, GStreamer pipeline, image folder/pattern")
     p.add_argument("--checkpoint", metavar="CKPT", help="SGLATrack checkpoint")
     p.add_argument("--tracker", choices=("sglatrack", "mil", "kcf", "csrt"), default=None,
-                   help="tracker (default: sglatrack; needs --checkpoint)")
+                   help="tracker (default: sglatrack with --checkpoint, else the project's weights)")
     p.add_argument("--config", metavar="FILE", help="control configuration (TOML/YAML, see `sglafollow config`)")
     p.add_argument("--init-box", metavar="X,Y,W,H", help="target box in the first frame (pixels)")
     p.add_argument("--record", metavar="FILE", help="write the flight record (JSON lines)")
@@ -71,7 +71,16 @@ def run(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         raise UserError(str(exc)) from None
     tracker_name = args.tracker or "sglatrack"
-    tracker = create_tracker(tracker_name, checkpoint=args.checkpoint, config=SGLATrackConfig(device=args.device))
+    checkpoint = args.checkpoint
+    if tracker_name == "sglatrack" and checkpoint is None:
+        from tracker.weights import project_weights
+
+        if project_weights() is not None:
+            checkpoint = str(project_weights())
+            logging.getLogger("sglafollow").warning(
+                "no --checkpoint: using the project's SGLATrack weights, trained on synthetic aerial scenes only; "
+                "for real flights pass the official checkpoint")
+    tracker = create_tracker(tracker_name, checkpoint=checkpoint, config=SGLATrackConfig(device=args.device))
     source = open_live_source(args.source, fps=args.fps)
     extra = {}
     if args.gcs_sysid:

@@ -82,7 +82,15 @@ def run(args: argparse.Namespace) -> int:
         video = args.video
     source = open_source(src, fps=args.fps)
     config = SGLATrackConfig(variant=args.variant, mode=args.mode, device=args.device)
-    tracker = create_tracker(args.tracker, checkpoint=args.checkpoint, config=config)
+    checkpoint = args.checkpoint
+    if args.tracker == "sglatrack" and checkpoint is None and args.variant == "deit":
+        from tracker.weights import project_weights
+
+        if project_weights() is not None:
+            checkpoint = str(project_weights())
+            print("using the project's SGLATrack weights (trained on synthetic aerial scenes only; for real "
+                  "footage pass the official checkpoint with --checkpoint)", file=sys.stderr)
+    tracker = create_tracker(args.tracker, checkpoint=checkpoint, config=config)
     return _track_source(source, tracker, init_box, output, video, gt, quiet=args.quiet)
 
 

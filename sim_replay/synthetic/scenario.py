@@ -9,17 +9,11 @@ naming the file and the key (``targets[0].speeds: ...``).
 """
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional
 
-from tracker.strict_config import build_dataclass
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from tracker.strict_config import build_dataclass, read_toml
 
 BUILTIN_DIR = Path(__file__).with_name("scenarios")
 TEXTURE_NAMES = ("grass", "gravel", "brick", "moon", "camera")
@@ -204,11 +198,6 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         if not p.is_file():
             raise ScenarioError(f"unknown scenario {name_or_path!r}; built-ins: {', '.join(builtin_scenarios())} "
                                 "(or give the path of a .toml file)")
-    if not p.is_file():
-        raise ScenarioError(f"scenario file not found: {p}")
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"scenario {p}: not valid TOML: {exc}") from None
+    data = read_toml(p, "scenario file", ScenarioError)
     data.setdefault("name", p.stem)
     return scenario_from_dict(data, str(p))

@@ -57,10 +57,16 @@ def test_init_box_outside_the_first_frame(tmp_path, capsys):
 
 
 def test_sglatrack_without_checkpoint_or_missing_checkpoint(tmp_path, capsys):
+    from tracker.weights import project_weights
+
     clip = generate_demo_clip(tmp_path / "c.mp4", num_frames=3)
     base = ["track", "--input", str(clip.video_path), "--init-box", "10,10,20,20", "--output", str(tmp_path / "o")]
-    assert main(base) == 2
-    assert "needs a checkpoint" in capsys.readouterr().err
+    if project_weights() is None:
+        assert main(base) == 2
+        assert "needs a checkpoint" in capsys.readouterr().err
+    else:  # the shipped weights are the default, and the user is told what they are
+        assert main(base + ["--quiet"]) == 0
+        assert "project's SGLATrack weights" in capsys.readouterr().err
     assert main(base + ["--checkpoint", str(tmp_path / "none.pth")]) == 2
     assert "checkpoint not found" in capsys.readouterr().err
 

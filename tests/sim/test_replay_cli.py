@@ -30,7 +30,11 @@ def test_replay_writes_the_report_folder(tmp_path, capsys):
     assert metrics["overview"]["frames"] == 60
     assert metrics["target_in_frame_ratio"] > 0.9
     printed = capsys.readouterr().out
-    assert "target in frame" in printed and "MIL" in printed  # says plainly which tracker flew
+    assert "target in frame" in printed
+    from tracker.weights import project_weights
+
+    # Says plainly which tracker flew: the project's SGLATrack weights when shipped, else a classical one.
+    assert ("project's weights" in printed) if project_weights() else ("MIL" in printed)
     img = cv2.imread(str(out / "trajectory.png"))
     assert img is not None and img.shape[0] > 200
 

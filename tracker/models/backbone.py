@@ -217,13 +217,7 @@ class SGLATrackBackbone(nn.Module):
         elif not self.training:
             # Official batch quirk: the first candidate block chosen by any sample runs on those samples,
             # then the loop ends; samples that chose a later block get no block 6..11 at all.
-            x = x.clone()
-            for k in self.cfg.candidate_blocks:
-                rows = torch.nonzero(selected == k, as_tuple=True)[0]
-                if rows.numel():
-                    x[rows] = self._run(k, x[rows], rope)
-                    blocks_run.append(k)
-                    break
+            x = self._run_chosen(x, selected, rope, blocks_run, first_only=True)
         else:
             if self.similarity_target not in SIMILARITY_TARGETS:
                 raise ValueError(f"similarity_target must be one of {SIMILARITY_TARGETS}, got {self.similarity_target!r}")
@@ -233,16 +227,24 @@ class SGLATrackBackbone(nn.Module):
                 explore = torch.rand(selected.shape, device=selected.device) < self.explore_prob
                 random_k = torch.randint(lstar, self.cfg.depth, selected.shape, device=selected.device)
                 run_block = torch.where(explore, random_k, selected)
-            x = x.clone()
-            for k in self.cfg.candidate_blocks:
-                rows = torch.nonzero(run_block == k, as_tuple=True)[0]
-                if rows.numel():
-                    x[rows] = self._run(k, x[rows], rope)
-                    blocks_run.append(k)
+            x = self._run_chosen(x, run_block, rope, blocks_run, first_only=False)
             cos_tensor = self.layer_similarity(x if block_out is None else block_out, rope)
             blocks_run.extend(self.cfg.candidate_blocks)
         return BackboneOutput(tokens=self.norm(x), blocks_run=blocks_run, selected_block=selected, pro=pro,
                               mlp_in=mlp_in, cos_tensor=cos_tensor)
+
+    def _run_chosen(self, x: torch.Tensor, chosen: torch.Tensor, rope: Optional[torch.Tensor], blocks_run: list[int],
+                    first_only: bool) -> torch.Tensor:
+        """Run each candidate block on the rows that chose it (``first_only``: stop after the first one)."""
+        x = x.clone()
+        for k in self.cfg.candidate_blocks:
+            rows = torch.nonzero(chosen == k, as_tuple=True)[0]
+            if rows.numel():
+                x[rows] = self._run(k, x[rows], rope)
+                blocks_run.append(k)
+                if first_only:
+                    break
+        return x
 
     @torch.no_grad()
     def layer_similarity(self, feats: torch.Tensor, rope: Optional[torch.Tensor] = None) -> torch.Tensor:
