@@ -124,6 +124,25 @@ class LossTerms:
     mean_iou: torch.Tensor
 
 
+SIMILARITY_LOSSES: tuple[str, ...] = ("l1", "ce")
+
+
+def similarity_loss(pro: torch.Tensor, cos_tensor: torch.Tensor, kind: str = "l1") -> torch.Tensor:
+    """Loss of the selection module against the one-hot of the most similar block.
+
+    ``l1`` (official): ``mean |pro - onehot|`` on the independent sigmoid outputs. ``ce``: cross-entropy of the
+    softmax over the candidates' logits (``logit(pro)``) with the target block; unlike L1, whose optimum per
+    output is the *median* target (0 for every block that wins less than half the time, so the argmax over
+    near-zero outputs becomes arbitrary and collapses), it keeps the per-sample ranking of the blocks.
+    """
+    if kind == "l1":
+        return torch.mean(torch.abs(pro - similarity_target(cos_tensor)))
+    if kind == "ce":
+        logits = torch.logit(pro.clamp(1e-6, 1 - 1e-6))
+        return F.cross_entropy(logits, torch.argmax(cos_tensor, dim=1))
+    raise ValueError(f"similarity loss must be one of {SIMILARITY_LOSSES}, got {kind!r}")
+
+
 def sglatrack_loss(
     pred_boxes: torch.Tensor,
     score_map: torch.Tensor,
@@ -131,6 +150,7 @@ def sglatrack_loss(
     pro: torch.Tensor,
     cos_tensor: torch.Tensor,
     gt_heatmap: torch.Tensor | None = None,
+    similarity_kind: str = "l1",
 ) -> LossTerms:
     """The official SGLATrack objective: ``2 GIoU + 5 L1 + 1 focal + 0.2 |pro - onehot(argmax cos)|``.
 
@@ -139,6 +159,7 @@ def sglatrack_loss(
         score_map: (B, 1, 16, 16) predicted centre score in (0, 1).
         gt_boxes_xywh: (B, 4) ground truth ``[x, y, w, h]`` normalised to the search crop.
         pro: (B, K) selection-module sigmoid outputs; cos_tensor: (B, K) similarity scores.
+        similarity_kind: ``l1`` (official) or ``ce`` (see :func:`similarity_loss`).
         gt_heatmap: optional precomputed (B, 1, 16, 16) target (default: :func:`gaussian_heatmap`).
     """
     if gt_heatmap is None:
@@ -153,7 +174,7 @@ def sglatrack_loss(
         iou = torch.tensor(0.0, device=pred.device)
     l1 = F.l1_loss(pred, gt)
     focal = focal_loss(score_map, gt_heatmap)
-    sim = torch.mean(torch.abs(pro - similarity_target(cos_tensor)))
+    sim = similarity_loss(pro, cos_tensor, similarity_kind)
     total = GIOU_WEIGHT * giou_loss + L1_WEIGHT * l1 + FOCAL_WEIGHT * focal + SIMILARITY_WEIGHT * sim
     return LossTerms(total=total, giou=giou_loss.detach(), l1=l1.detach(), focal=focal.detach(),
                      similarity=sim.detach(), mean_iou=iou.detach().mean())

@@ -188,3 +188,18 @@ def test_trackingnet_and_coco_layouts(tmp_path):
     (coco / "annotations" / "instances_train2017.json").write_text("{")
     with pytest.raises(UserError, match="malformed"):
         coco_videos(coco)
+
+
+def test_similarity_losses():
+    from tracker.losses import similarity_loss
+
+    pro = torch.tensor([[0.9, 0.2, 0.1, 0.1, 0.1, 0.1], [0.1, 0.1, 0.1, 0.1, 0.1, 0.8]])
+    cos = torch.tensor([[0.99, 0.5, 0.5, 0.5, 0.5, 0.5], [0.5, 0.99, 0.5, 0.5, 0.5, 0.5]])
+    target = torch.tensor([[1.0, 0, 0, 0, 0, 0], [0, 1.0, 0, 0, 0, 0]])
+    assert float(similarity_loss(pro, cos, "l1")) == pytest.approx(float((pro - target).abs().mean()))
+    logits = torch.log(pro / (1 - pro))
+    expected = -(torch.log_softmax(logits, 1)[0, 0] + torch.log_softmax(logits, 1)[1, 1]) / 2
+    assert float(similarity_loss(pro, cos, "ce")) == pytest.approx(float(expected), rel=1e-5)
+    with pytest.raises(ValueError, match="similarity loss"):
+        similarity_loss(pro, cos, "l2")
+    assert "similarity_loss" in " ".join(TrainConfig(similarity_loss="kl").problems())

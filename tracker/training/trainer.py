@@ -29,7 +29,7 @@ import torch
 from torch import nn
 
 from tracker.checkpoint import save_checkpoint
-from tracker.losses import sglatrack_loss
+from tracker.losses import SIMILARITY_LOSSES, sglatrack_loss
 from tracker.models import SGLATrack, build_sglatrack
 from tracker.models.backbone import SIMILARITY_TARGETS
 from tracker.training.data import PairSampler, SamplingConfig
@@ -61,6 +61,7 @@ class TrainConfig:
         device: ``cpu`` or ``cuda``.
         drop_path_rate: stochastic depth of the backbone blocks.
         similarity_target: ``official`` (code behaviour) or ``paper`` (definition in the paper).
+        similarity_loss: ``l1`` (official) or ``ce`` (cross-entropy; see :func:`tracker.losses.similarity_loss`).
         explore_prob, explore_decay_epochs: selection balancing: a sample runs a random candidate block with
             this probability, decaying linearly to 0 over ``explore_decay_epochs`` (0 = constant).
         val_pairs: held-out pairs scored after every epoch (mean IoU, selected-block distribution).
@@ -79,6 +80,7 @@ class TrainConfig:
     device: str = "cpu"
     drop_path_rate: float = 0.1
     similarity_target: str = "official"
+    similarity_loss: str = "l1"
     explore_prob: float = 0.0
     explore_decay_epochs: int = 0
     val_pairs: int = 64
@@ -106,6 +108,8 @@ class TrainConfig:
             p.append(f"device: must be cpu or cuda, got {self.device!r}")
         if self.similarity_target not in SIMILARITY_TARGETS:
             p.append(f"similarity_target: must be one of {SIMILARITY_TARGETS}, got {self.similarity_target!r}")
+        if self.similarity_loss not in SIMILARITY_LOSSES:
+            p.append(f"similarity_loss: must be one of {SIMILARITY_LOSSES}, got {self.similarity_loss!r}")
         if not 0.0 <= self.explore_prob <= 1.0:
             p.append(f"explore_prob: must be in [0, 1], got {self.explore_prob}")
         if self.torch_threads < 0:
@@ -237,7 +241,8 @@ class Trainer:
         with self._autocast():
             out = self.net(t, s)
         bb = out.backbone
-        loss = sglatrack_loss(out.pred_boxes.float(), out.score_map.float(), gt, bb.pro.float(), bb.cos_tensor.float())
+        loss = sglatrack_loss(out.pred_boxes.float(), out.score_map.float(), gt, bb.pro.float(), bb.cos_tensor.float(),
+                              similarity_kind=c.similarity_loss)
         self.optimizer.zero_grad(set_to_none=True)
         if self.scaler is not None:
             self.scaler.scale(loss.total).backward()
