@@ -71,9 +71,20 @@ def run(args: argparse.Namespace) -> int:
         if args.workers != 1:
             raise UserError("--workers and --ray-address exclude each other (Ray schedules the sequences itself)")
         require_ray()
+    checkpoint = args.checkpoint
+    if args.tracker == "sglatrack":
+        from tracker.factory import create_tracker
+        from tracker.weights import project_weights
+
+        if checkpoint is None and project_weights() is not None and args.variant == "deit":
+            checkpoint = str(project_weights())
+            print("sglatrack: using the project's weights (trained on synthetic aerial scenes only)", file=sys.stderr)
+        # Fail before any data is read or rendered: a missing or wrong checkpoint is a user error.
+        create_tracker("sglatrack", checkpoint=checkpoint,
+                       config=SGLATrackConfig(variant=args.variant, mode=args.mode, device=args.device))
     link = _link_config(args)
     dataset = load_from_args(args)
-    config = BenchmarkConfig(tracker=args.tracker, checkpoint=args.checkpoint,
+    config = BenchmarkConfig(tracker=args.tracker, checkpoint=checkpoint,
                              tracker_config=SGLATrackConfig(variant=args.variant, mode=args.mode,
                                                             device=args.device),
                              workers=args.workers, skip_bad=args.skip_bad, through_link=link,
