@@ -52,8 +52,10 @@ def _run(root, out):
 
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        rc = main(["benchmark", "--dataset", "synthetic", "--root", str(root), "--tracker", "mil", "--out", str(out),
-                   "--through-link", "--json"])
+        # The product's tracker (the shipped weights) gives a meaningful confidence on these small frames;
+        # MIL's colour-histogram confidence is too noisy on a 10 px car to keep the state machine engaged.
+        rc = main(["benchmark", "--dataset", "synthetic", "--root", str(root), "--tracker", "sglatrack",
+                   "--out", str(out), "--through-link", "--json"])
     assert rc == 0
     return json.loads(buf.getvalue())
 

@@ -114,8 +114,9 @@ def test_sequence_selection_and_user_errors(otb_root, tmp_path, capsys):
                  "--sequences", "Dog"]) == 0
     assert sorted(p.name for p in out.glob("*.txt")) == ["Dog.txt", "Dog_score.txt", "Dog_time.txt"]
     capsys.readouterr()
-    assert main(["benchmark", "--dataset", "otb", "--root", str(otb_root), "--out", str(out)]) == 2
-    assert "needs a checkpoint" in capsys.readouterr().err
+    assert main(["benchmark", "--dataset", "otb", "--root", str(otb_root), "--out", str(out),
+                 "--checkpoint", str(tmp_path / "missing.pth.tar")]) == 2
+    assert "checkpoint not found" in capsys.readouterr().err
     assert main(["benchmark", "--dataset", "otb", "--root", str(otb_root), "--tracker", "mil", "--out", str(out),
                  "--workers", "0"]) == 2
     assert "--workers must be at least 1" in capsys.readouterr().err
