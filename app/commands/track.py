@@ -1,7 +1,7 @@
 """``sglafollow track``: run a tracker over a video / image sequence and write the UAV123/OTB result format.
 
 Output: one ``x,y,w,h`` line per frame (pixels, top-left + size), frame 0 being the init box; optionally an
-annotated video. ``--demo`` generates a short synthetic clip with ground truth and tracks it.
+annotated video. ``--demo`` renders a short clip of the synthetic aerial camera with ground truth and tracks it.
 """
 from __future__ import annotations
 
@@ -56,6 +56,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _render_demo_clip(path: Path):
+    """The demo input: 90 frames (6 s) of the built-in ``default`` scenario filmed by the synthetic aerial
+    camera's scripted follower (seed 0, a scene the project's weights were not trained on), with exact
+    ground truth. The command line is the composition root, so it may use ``sim_replay`` here."""
+    import cv2
+
+    from app.demo_video import DemoClip
+    from sim_replay.synthetic.open_loop import render_sequence
+    from sim_replay.synthetic.scenario import load_scenario
+
+    sc = load_scenario("default")
+    seq = render_sequence(sc, num_frames=90, seed=0)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    h, w = seq.frames[0].shape[:2]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), seq.fps, (w, h))
+    if not writer.isOpened():
+        raise UserError(f"cannot write video {path} (OpenCV mp4v writer unavailable)")
+    try:
+        for f in seq.frames:
+            writer.write(cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
+    finally:
+        writer.release()
+    return DemoClip(video_path=path, gt_boxes=seq.gt_boxes, fps=seq.fps)
+
+
 def _progress(i: int, total: Optional[int], fps: float) -> None:
     of = f"/{total}" if total else ""
     print(f"frame {i}{of}  {fps:6.1f} FPS", file=sys.stderr, flush=True)
@@ -66,9 +91,7 @@ def run(args: argparse.Namespace) -> int:
     if args.demo:
         if args.input:
             raise UserError("--demo generates its own input; do not combine it with --input")
-        from app.demo_video import generate_demo_clip
-
-        clip = generate_demo_clip(DEMO_DIR / "demo_input.mp4")
+        clip = _render_demo_clip(DEMO_DIR / "demo_input.mp4")
         src, gt = str(clip.video_path), clip.gt_boxes
         init_box = parse_box(args.init_box) if args.init_box else clip.init_box
         output = Path(args.output or DEMO_DIR / f"track_{args.tracker}.txt")
