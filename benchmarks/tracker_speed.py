@@ -2,7 +2,8 @@
 
 Prints median milliseconds and FPS per tracker / inference mode and the ratio full / direct (the paper's
 layer adaptation: about 1.28x on GPU; MACs predict about 1.4x). Timing is of ``Tracker.track`` on the frames of
-the generated demo clip (crop + network + decode), after warm-up frames.
+the built-in ``default`` scenario rendered by the synthetic camera (crop + network + decode), after warm-up
+frames. Use ``--checkpoint`` (e.g. the shipped weights): with random weights the box drifts and crops grow.
 
     python benchmarks/tracker_speed.py [--frames 60] [--warmup 5] [--checkpoint CKPT] [--device cpu]
 """
@@ -11,7 +12,6 @@ from __future__ import annotations
 import argparse
 import statistics
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -20,8 +20,8 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from app.demo_video import generate_demo_clip  # noqa: E402
-from app.frame_sources import open_source  # noqa: E402
+from sim_replay.synthetic.open_loop import render_sequence  # noqa: E402
+from sim_replay.synthetic.scenario import load_scenario  # noqa: E402
 from tracker.classical import available_classical_trackers, OpenCVTracker  # noqa: E402
 from tracker.checkpoint import load_into  # noqa: E402
 from tracker.models import build_sglatrack  # noqa: E402
@@ -47,9 +47,9 @@ def main() -> None:
     ap.add_argument("--checkpoint", help="SGLATrack checkpoint (default: random weights, seed 0)")
     ap.add_argument("--device", default="cpu")
     args = ap.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
-        clip = generate_demo_clip(Path(tmp) / "clip.mp4", num_frames=args.frames + args.warmup + 1)
-        frames = [f.image for f in open_source(str(clip.video_path))]
+    seq = render_sequence(load_scenario("default"), num_frames=args.frames + args.warmup + 1, seed=0)
+    frames = seq.frames
+    init_box = tuple(float(v) for v in seq.gt_boxes[0])
     torch.manual_seed(0)
     net = build_sglatrack("deit")
     if args.checkpoint:
@@ -58,10 +58,10 @@ def main() -> None:
     for mode, fused in (("direct", False), ("full", False), ("fixed", False), ("adaptive", False),
                         ("direct", True), ("full", True)):
         t = SGLATrackTracker(net, SGLATrackConfig(mode=mode, fused_attn=fused, device=args.device))
-        ms = statistics.median(time_tracker(t, frames, clip.init_box, args.warmup))
+        ms = statistics.median(time_tracker(t, frames, init_box, args.warmup))
         rows.append((f"sglatrack {mode}" + (" (fused attn)" if fused else ""), ms))
     for name in available_classical_trackers():
-        ms = statistics.median(time_tracker(OpenCVTracker(name), frames, clip.init_box, args.warmup))
+        ms = statistics.median(time_tracker(OpenCVTracker(name), frames, init_box, args.warmup))
         rows.append((name, ms))
     print(f"device {args.device}, torch {torch.__version__}, {torch.get_num_threads()} threads, "
           f"{args.frames} timed frames, batch 1")
