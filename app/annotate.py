@@ -10,17 +10,36 @@ import numpy as np
 from app.errors import UserError
 
 
+def open_video_writer(path: Path, fps: float, frame_size_wh: tuple[int, int]) -> cv2.VideoWriter:
+    """An OpenCV writer for ``path`` (MJPG for ``.avi``, else mp4v); :class:`UserError` if it cannot open."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fourcc = "MJPG" if path.suffix.lower() == ".avi" else "mp4v"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), fps, frame_size_wh)
+    if not writer.isOpened():
+        raise UserError(f"cannot write video {path} (use a .mp4 or .avi file name)")
+    return writer
+
+
+def write_video(path: str | Path, frames_rgb: list[np.ndarray], fps: float) -> Path:
+    """Write H x W x 3 uint8 RGB frames to a video file as they are (no overlay)."""
+    path = Path(path)
+    h, w = frames_rgb[0].shape[:2]
+    writer = open_video_writer(path, fps, (w, h))
+    try:
+        for f in frames_rgb:
+            writer.write(cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
+    finally:
+        writer.release()
+    return path
+
+
 class AnnotatedVideoWriter:
     """Writes RGB frames with a box overlay to an MP4 (mp4v) or AVI (MJPG) file. Use as a context manager
     so the file is closed (and playable) even when tracking is interrupted."""
 
     def __init__(self, path: str | Path, fps: float, frame_size_wh: tuple[int, int]) -> None:
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fourcc = "MJPG" if self.path.suffix.lower() == ".avi" else "mp4v"
-        self._writer = cv2.VideoWriter(str(self.path), cv2.VideoWriter_fourcc(*fourcc), fps, frame_size_wh)
-        if not self._writer.isOpened():
-            raise UserError(f"cannot write video {self.path} (use a .mp4 or .avi file name)")
+        self._writer = open_video_writer(self.path, fps, frame_size_wh)
         self.frames_written = 0
 
     def write(self, frame_rgb: np.ndarray, box_xywh: tuple[float, float, float, float], text: str,

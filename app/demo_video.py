@@ -1,4 +1,5 @@
-"""A short synthetic clip the project generates for its built-in demo (``sglafollow track --demo``).
+"""A short procedural test clip with ground truth (used by the tests and as a domain-shift check of the
+weights; ``sglafollow track --demo`` uses the synthetic aerial camera instead).
 
 An aerial-looking scene: a multi-scale procedural ground texture seen by a slowly panning camera, and one
 textured vehicle-like target that drives a smooth curve and changes apparent size. The ground-truth boxes
@@ -12,6 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from app.annotate import write_video
 from app.errors import UserError
 
 
@@ -62,25 +64,17 @@ def generate_demo_clip(path: str | Path, num_frames: int = 90, size: tuple[int, 
     H, W = size
     world = _ground_texture(rng, H + 200, W + 400)
     sprite = _target_sprite(rng, 40, 64)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (W, H))
-    if not writer.isOpened():
-        raise UserError(f"cannot write video {path} (OpenCV mp4v writer unavailable)")
-    boxes = []
-    try:
-        for i in range(num_frames):
-            t = i / (num_frames - 1)
-            pan_x, pan_y = int(300 * t), int(80 * np.sin(np.pi * t))
-            frame = world[pan_y:pan_y + H, pan_x:pan_x + W].copy()
-            scale = 1.0 + 0.4 * np.sin(np.pi * t)
-            tw, th = int(round(64 * scale)), int(round(40 * scale))
-            cx = W * (0.25 + 0.5 * t) + 40 * np.sin(4 * np.pi * t)
-            cy = H * (0.5 + 0.2 * np.sin(2 * np.pi * t))
-            x0, y0 = int(round(cx - tw / 2)), int(round(cy - th / 2))
-            frame[y0:y0 + th, x0:x0 + tw] = cv2.resize(sprite, (tw, th), interpolation=cv2.INTER_LINEAR)
-            boxes.append((x0, y0, tw, th))
-            writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
-    finally:
-        writer.release()
-    return DemoClip(video_path=path, gt_boxes=np.asarray(boxes, np.float64), fps=fps)
+    frames, boxes = [], []
+    for i in range(num_frames):
+        t = i / (num_frames - 1)
+        pan_x, pan_y = int(300 * t), int(80 * np.sin(np.pi * t))
+        frame = world[pan_y:pan_y + H, pan_x:pan_x + W].copy()
+        scale = 1.0 + 0.4 * np.sin(np.pi * t)
+        tw, th = int(round(64 * scale)), int(round(40 * scale))
+        cx = W * (0.25 + 0.5 * t) + 40 * np.sin(4 * np.pi * t)
+        cy = H * (0.5 + 0.2 * np.sin(2 * np.pi * t))
+        x0, y0 = int(round(cx - tw / 2)), int(round(cy - th / 2))
+        frame[y0:y0 + th, x0:x0 + tw] = cv2.resize(sprite, (tw, th), interpolation=cv2.INTER_LINEAR)
+        boxes.append((x0, y0, tw, th))
+        frames.append(frame)
+    return DemoClip(video_path=write_video(path, frames, fps), gt_boxes=np.asarray(boxes, np.float64), fps=fps)

@@ -42,16 +42,16 @@ from app.errors import UserError
 RECORD_VERSION = 1
 
 
-def _clean(obj: Any) -> Any:
+def json_safe(obj: Any) -> Any:
     """JSON-safe copy: NaN/inf become null, tuples lists."""
     if isinstance(obj, float):
         return obj if math.isfinite(obj) else None
     if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
+        return {str(k): json_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
+        return [json_safe(v) for v in obj]
     if hasattr(obj, "item") and callable(obj.item):  # numpy scalars
-        return _clean(obj.item())
+        return json_safe(obj.item())
     return obj
 
 
@@ -71,7 +71,7 @@ class FlightRecorder:
     def _write(self, obj: dict[str, Any]) -> None:
         if self._f is None:
             return
-        self._f.write(json.dumps(_clean(obj), separators=(",", ":")) + "\n")
+        self._f.write(json.dumps(json_safe(obj), separators=(",", ":")) + "\n")
         self._f.flush()
 
     def frame(self, data: dict[str, Any]) -> None:

@@ -22,10 +22,11 @@ import time
 from dataclasses import dataclass
 from typing import Any, Callable, Optional
 
-import numpy as np
 
 from app.flight_record import FlightRecorder
 from app.frame_sources import Frame
+from app.mavlink.camera_tracking import StopTrackingRequest, TrackingStatus, TrackPointRequest, TrackRectangleRequest
+from app.telemetry_adapter import vehicle_telemetry
 from control.command import CommandMode, FollowCommand
 from control.follow import Follower, FollowStep
 from control.state_machine import FollowState
@@ -108,11 +109,10 @@ class FollowLoop:
         self.setpoints_sent = 0
         self.gimbal_errors = 0
         self._gimbal_warned = False
+        self._image_size: Optional[tuple[int, int]] = None  # (width, height) px of the last frame
 
     # ------------------------------------------------------------------ inputs
     def _link_telemetry(self, camera_ok: bool) -> VehicleTelemetry:
-        from app.telemetry_adapter import vehicle_telemetry
-
         return vehicle_telemetry(self.link.telemetry, self.link.follow_mode, self.link.cfg.link_timeout_s, camera_ok,
                                  math.radians(self.config.fixed_camera_pitch_deg))
 
@@ -149,8 +149,6 @@ class FollowLoop:
     def _gcs_events(self, frame: Frame) -> None:
         if self.link is None or not self.link.cfg.camera_tracking.enabled:
             return
-        from app.mavlink.camera_tracking import StopTrackingRequest, TrackPointRequest, TrackRectangleRequest
-
         q = self.link.camera_tracking.events
         while not q.empty():
             ev = q.get_nowait()
@@ -230,8 +228,6 @@ class FollowLoop:
             self._annotate(frame, out)
         return out
 
-    _image_size: Optional[tuple[int, int]] = None
-
     def _send(self, step: FollowStep) -> tuple[bool, bool]:
         cmd = step.command
         link = self.link
@@ -274,8 +270,6 @@ class FollowLoop:
                              frame: Optional[Frame]) -> None:
         if self.link is None or not self.link.cfg.camera_tracking.enabled:
             return
-        from app.mavlink.camera_tracking import TrackingStatus
-
         norm = None
         if box is not None and frame is not None:
             h, w = frame.image.shape[:2]
@@ -300,17 +294,12 @@ class FollowLoop:
     def _record(self, out: LoopStep, frame: Optional[Frame], telemetry: VehicleTelemetry) -> dict[str, Any]:
         st = out.follow
         r = out.track
-        upd = st.filter_update
         rec: dict[str, Any] = {
             "frame": out.frame_index, "t_s": out.t_s, "latency_ms": out.latency_ms,
             "tracker": {"active": self.tracking, "box_xywh": list(r.box_xywh) if r else None,
                         "score": r.score if r else None, "selected_block": r.selected_block if r else None,
                         "prior_used": r.prior_used if r else False},
-            "follow": {"state": st.state.value, "box_xywh": list(st.box_xywh) if st.box_xywh else None,
-                       "coast_time_s": st.coast_time_s, "position_std_px": st.position_std_px,
-                       "filter_accepted": getattr(upd, "accepted", None) if upd is not None else None,
-                       "transitions": [{"from": tr.from_state.value, "to": tr.to_state.value, "reason": tr.reason,
-                                        "t_s": tr.t_s} for tr in st.transitions]},
+            "follow": follow_step_to_dict(st),
             "command": command_to_dict(st.command),
             "sent": {"setpoint": out.sent_setpoint, "gimbal": out.sent_gimbal},
             "telemetry": dataclasses.asdict(telemetry),
@@ -338,6 +327,16 @@ class FollowLoop:
             except Exception as exc:  # no gimbal in control: nothing to release
                 log.debug("gimbal release: %s", exc)
             self._set_tracking_status("IDLE", None, None)
+
+
+def follow_step_to_dict(step: FollowStep) -> dict[str, Any]:
+    """The flight record's ``follow`` block of one step: state, filtered box (px), coasting, transitions."""
+    upd = step.filter_update
+    return {"state": step.state.value, "box_xywh": list(step.box_xywh) if step.box_xywh else None,
+            "coast_time_s": step.coast_time_s, "position_std_px": step.position_std_px,
+            "filter_accepted": upd.accepted if upd is not None else None,
+            "transitions": [{"from": tr.from_state.value, "to": tr.to_state.value, "reason": tr.reason,
+                             "t_s": tr.t_s} for tr in step.transitions]}
 
 
 def command_to_dict(cmd: FollowCommand) -> dict[str, Any]:

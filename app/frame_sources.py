@@ -9,6 +9,7 @@ from __future__ import annotations
 import glob
 import os
 import re
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator, Optional
@@ -34,15 +35,16 @@ class Frame:
     truth: Optional[dict] = None
 
 
-class FrameSource:
+class FrameSource(ABC):
     """Iterable of :class:`Frame`; ``fps`` is the nominal frame rate, ``count`` the number of frames if known."""
 
     description: str = ""
     fps: float = 30.0
     count: Optional[int] = None
 
-    def __iter__(self) -> Iterator[Frame]:  # pragma: no cover - interface
-        raise NotImplementedError
+    @abstractmethod
+    def __iter__(self) -> Iterator[Frame]:
+        """Yield the frames in order."""
 
 
 class ImageSequenceSource(FrameSource):

@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from app.errors import UserError
-from app.frame_sources import Frame, open_source
+from app.frame_sources import IMAGE_EXTENSIONS, Frame, open_source
 
 
 class LatestFrameReader:
@@ -120,7 +120,7 @@ def open_live_source(src: str, fps: float = 30.0) -> LatestFrameReader:
     elif "://" in src:
         cap = cv2.VideoCapture(src)
         desc, pace = f"stream {src}", None
-    elif Path(src).is_file() and Path(src).suffix.lower() not in (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff"):
+    elif Path(src).is_file() and Path(src).suffix.lower() not in IMAGE_EXTENSIONS:
         cap = cv2.VideoCapture(src)
         file_fps = cap.get(cv2.CAP_PROP_FPS) if cap.isOpened() else 0
         desc, pace = f"video file {src}", file_fps if file_fps and file_fps > 0 else fps

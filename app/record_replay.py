@@ -15,7 +15,7 @@ from typing import Any, Optional
 
 from app.errors import UserError
 from app.flight_record import FlightRecord, FlightRecorder
-from app.follow_loop import command_to_dict
+from app.follow_loop import command_to_dict, follow_step_to_dict
 from control.config import ControlConfig
 from control.config_io import config_from_dict
 from control.errors import ConfigError
@@ -88,12 +88,7 @@ def rerun(record: FlightRecord, control: Optional[ControlConfig] = None) -> Reru
         step = follower.step(t, tuple(box) if box else None, 0.0 if score is None else float(score),
                              _telemetry(entry["telemetry"], where), image_size=image_size)
         cmd = command_to_dict(step.command)
-        new = {"follow": {"state": step.state.value, "box_xywh": list(step.box_xywh) if step.box_xywh else None,
-                          "coast_time_s": step.coast_time_s, "position_std_px": step.position_std_px,
-                          "filter_accepted": step.filter_update.accepted if step.filter_update else None,
-                          "transitions": [{"from": tr.from_state.value, "to": tr.to_state.value, "reason": tr.reason,
-                                           "t_s": tr.t_s} for tr in step.transitions]},
-               "command": cmd}
+        new = {"follow": follow_step_to_dict(step), "command": cmd}
         out.append(new)
         old = entry["command"]
         diff = False

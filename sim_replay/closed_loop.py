@@ -22,7 +22,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Optional
+from typing import Any, Callable, Optional
 
 import numpy as np
 
@@ -32,6 +32,7 @@ from app.flight_record import FlightRecorder
 from app.follow_loop import FollowLoop, LoopConfig
 from app.frame_sources import Frame
 from app.link_setup import link_config_for
+from app.mavlink.config import LinkConfig
 from app.mavlink.config import DEFAULT_STREAM_RATES_HZ
 from app.mavlink.errors import LinkError
 from app.mavlink.link import AutopilotLink
@@ -40,7 +41,6 @@ from control.config import ControlConfig
 from control.config_io import config_to_dict
 from control.follow import Follower
 from sim_replay.mock_autopilot import MockAutopilot, MockConfig
-from sim_replay.mock_autopilot.config import FaultConfig
 from sim_replay.synthetic.camera import CameraPose, SyntheticCamera
 from sim_replay.synthetic.paths import PathMotion
 from sim_replay.synthetic.scenario import Scenario
@@ -62,8 +62,6 @@ class FlightOptions:
         connect: pymavlink URL of a running SITL / mock to fly instead of starting the mock.
         speedup: the mock's maximum simulated-time rate (the loop paces it anyway).
         duration_s: flight length (simulated seconds after the target selection); default: the scenario's.
-        faults: faults injected by the mock (times in simulated seconds since the mock started; see
-            :attr:`fault_offsets_from_start` to give them relative to scenario time 0).
         camera_stall_from_s, camera_stall_to_s: scenario times during which the camera delivers nothing.
         pilot_mode_change_at_s: scenario time at which the "pilot" switches the vehicle out of the follow mode.
         link_cut_at_s, link_restore_at_s: scenario times of a link cut / restore.
@@ -84,7 +82,6 @@ class FlightOptions:
     video_path: Optional[Path] = None
     progress: bool = False
     loop: LoopConfig = field(default_factory=LoopConfig)
-    setup_timeout_s: float = 60.0
 
 
 @dataclass
@@ -103,6 +100,32 @@ class FlightResult:
     events: list[str]
     record_path: Optional[Path]
     video_path: Optional[Path]
+
+
+def replay_link_config(url: str, control: ControlConfig, **overrides: Any) -> LinkConfig:
+    """The link configuration of a simulated flight: limits from ``control``, telemetry at the replay rates
+    (pose every frame), a 2 s setpoint timeout (the paced simulation may run slower than real time)."""
+    return link_config_for(url, control, stream_rates_hz=dict(REPLAY_STREAM_RATES_HZ), setpoint_timeout_s=2.0,
+                           **overrides)
+
+
+def point_gimbal(link: AutopilotLink, pitch_deg: float, timeout_s: float) -> None:
+    """Simulation set-up: point the gimbal to ``pitch_deg`` (body-relative, degrees) and wait until it is there
+    (nothing to do on a vehicle without a gimbal protocol)."""
+    if link.gimbal.protocol not in ("v2", "legacy"):
+        return
+    target = math.radians(pitch_deg)
+    link.gimbal.set_angles(target, 0.0)
+    wait_for(lambda: link.telemetry.gimbal_pitch_rad is not None and abs(link.telemetry.gimbal_pitch_rad - target) < 0.02,
+             timeout_s, "the gimbal to reach its start angle")
+
+
+def advance_mock(mock: MockAutopilot, sim_time_s: float) -> None:
+    """Let the paced mock run up to ``sim_time_s`` (simulated seconds), wait until it is there, and give the
+    telemetry of that instant a moment to reach the link."""
+    mock.run_until(sim_time_s)
+    wait_for(lambda: mock.sim_time_s >= sim_time_s - 1e-6, 10.0, "the simulation clock")
+    time.sleep(0.002)
 
 
 def control_for_scenario(base: ControlConfig, scenario: Scenario) -> ControlConfig:
@@ -175,16 +198,14 @@ def fly(scenario: Scenario, tracker: Tracker, tracker_name: str, control: Contro
     try:
         if options.connect is None:
             port = free_udp_port()
-            faults = FaultConfig()
             mock = MockAutopilot(MockConfig(personality=options.personality, listen=(f"udpin:127.0.0.1:{port}",),
-                                            speedup=options.speedup, faults=faults)).start()
+                                            speedup=options.speedup)).start()
             url = f"udpout:127.0.0.1:{port}"
         else:
             url = options.connect
         try:
-            link = AutopilotLink.connect(url, link_config_for(url, control, stream_rates_hz=dict(REPLAY_STREAM_RATES_HZ),
-                                                              discovery_timeout_s=15.0, link_timeout_s=3.0,
-                                                              setpoint_timeout_s=2.0))
+            link = AutopilotLink.connect(url, replay_link_config(url, control, discovery_timeout_s=15.0,
+                                                                 link_timeout_s=3.0))
         except LinkError as exc:
             raise UserError(f"cannot connect to the vehicle at {url}: {exc}") from None
         _take_off(link, mock, scenario)
@@ -207,21 +228,15 @@ def _take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scen
     sim.takeoff(height)
     pace = mock.cfg.speedup if mock is not None else 1.0
     sim.wait_until(lambda t: (t.relative_alt_m or 0.0) > height - 0.5, 60.0 + 2 * height / pace)
-    if link.gimbal.protocol in ("v2", "legacy"):
-        link.gimbal.set_angles(math.radians(scenario.vehicle.gimbal_pitch_deg), 0.0)
-        target = math.radians(scenario.vehicle.gimbal_pitch_deg)
-        wait_for(lambda: link.telemetry.gimbal_pitch_rad is not None and abs(link.telemetry.gimbal_pitch_rad - target) < 0.02,
-              20.0, "the gimbal to reach its start angle")
+    point_gimbal(link, scenario.vehicle.gimbal_pitch_deg, 20.0)
     if kind is AutopilotKind.PX4:
         # PX4 accepts OFFBOARD only after setpoints have streamed (> 2 Hz) for about 1 s.
         if mock is not None:  # step the simulated clock so the stream is dense in simulated time
             t = mock.sim_time_s
             for _ in range(16):
                 t += 0.1
-                mock.run_until(t)
-                wait_for(lambda: mock.sim_time_s >= t - 1e-6, 10.0, "the simulation clock")
+                advance_mock(mock, t)
                 link.offer_offboard()
-                time.sleep(0.005)
         else:
             end = time.monotonic() + 1.5
             while time.monotonic() < end:
@@ -284,9 +299,7 @@ def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement
         for k in range(n_frames):
             t_s = k / fps
             if mock is not None:
-                mock.run_until(t0_sim + t_s)
-                wait_for(lambda: mock.sim_time_s >= t0_sim + t_s - 1e-6, 10.0, "the simulation clock")
-                time.sleep(0.002)  # let the last telemetry of this instant reach the link
+                advance_mock(mock, t0_sim + t_s)
             else:
                 lag = t0_wall + t_s - time.monotonic()
                 if lag > 0:

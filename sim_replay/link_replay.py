@@ -36,13 +36,13 @@ import numpy as np
 from app.flight_record import FlightRecorder, read_record
 from app.follow_loop import FollowLoop, LoopConfig
 from app.frame_sources import Frame
-from app.link_setup import link_config_for
 from app.mavlink.errors import LinkError
 from app.mavlink.link import AutopilotLink
 from control.config import ControlConfig
 from control.config_io import config_to_dict
 from control.follow import Follower
-from sim_replay.closed_loop import REPLAY_STREAM_RATES_HZ, control_for_scenario, free_udp_port, wait_for
+from sim_replay.closed_loop import (advance_mock, control_for_scenario, free_udp_port, point_gimbal,
+                                    replay_link_config, wait_for)
 from sim_replay.datasets.errors import DatasetError
 from sim_replay.datasets.sequence import Sequence
 from sim_replay.datasets.synthetic import SyntheticSequence
@@ -204,20 +204,13 @@ def _start_vehicle(config: LinkReplayConfig, control: ControlConfig, height_m: f
                                     start_armed_in_air_alt_m=height_m, start_mode="GUIDED")).start()
     url = f"udpout:127.0.0.1:{port}"
     try:
-        link = AutopilotLink.connect(url, link_config_for(url, control, stream_rates_hz=dict(REPLAY_STREAM_RATES_HZ),
-                                                          discovery_timeout_s=config.setup_timeout_s,
-                                                          link_timeout_s=config.link_timeout_s,
-                                                          setpoint_timeout_s=2.0))
+        link = AutopilotLink.connect(url, replay_link_config(url, control, discovery_timeout_s=config.setup_timeout_s,
+                                                             link_timeout_s=config.link_timeout_s))
     except BaseException:
         mock.stop()
         raise
     try:
-        if link.gimbal.protocol in ("v2", "legacy"):
-            target = math.radians(gimbal_pitch_deg)
-            link.gimbal.set_angles(target, 0.0)
-            wait_for(lambda: link.telemetry.gimbal_pitch_rad is not None
-                  and abs(link.telemetry.gimbal_pitch_rad - target) < 0.02, config.setup_timeout_s,
-                  "the gimbal to reach its start angle")
+        point_gimbal(link, gimbal_pitch_deg, config.setup_timeout_s)
         wait_for(lambda: link.can_command.ok, config.setup_timeout_s,
               f"the mock to be airborne in GUIDED (mode {link.telemetry.mode})")
     except BaseException:
@@ -262,9 +255,7 @@ def track_through_link(sequence: Sequence, tracker: Tracker, tracker_name: str, 
         times[0], boxes[0], scores[0] = time.perf_counter() - t, sequence.init_box, 1.0
         for i in range(1, n):
             t_s = i / sequence.fps
-            mock.run_until(t0_sim + t_s)
-            wait_for(lambda: mock.sim_time_s >= t0_sim + t_s - 1e-6, 10.0, "the simulation clock")
-            time.sleep(0.002)  # let the telemetry of this instant reach the link
+            advance_mock(mock, t0_sim + t_s)
             image = sequence.frame(i)
             gt = sequence.ground_truth[i]
             truth = {"box_xywh": gt.tolist() if sequence.valid[i] else None}

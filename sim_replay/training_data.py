@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from sim_replay.datasets.annotations import read_box_file
+from sim_replay.datasets.sequence import ImageFileSequence, sanitize_boxes
 from tracker.training.data import InMemoryVideo, TrainingVideo
 
 
@@ -68,10 +69,10 @@ class _SequenceVideo:
         return self._seq.frame(index)
 
     def box(self, index: int):
-        b = self._seq.ground_truth[index]
-        if not bool(self._seq.valid[index]) or not np.all(np.isfinite(b)) or b[2] <= 0 or b[3] <= 0:
+        # The readers' valid mask already means "finite with positive size" (invalid rows are NaN).
+        if not self._seq.valid[index]:
             return None
-        return tuple(float(v) for v in b)
+        return tuple(float(v) for v in self._seq.ground_truth[index])
 
 
 def benchmark_videos(fmt: str, root: Path, skip_bad: bool = False) -> list[TrainingVideo]:
@@ -82,30 +83,10 @@ def benchmark_videos(fmt: str, root: Path, skip_bad: bool = False) -> list[Train
     return [_SequenceVideo(s) for s in ds.sequences]
 
 
-class _ImageFileVideo:
-    """Frames read from files on demand (RGB), boxes from an array (NaN rows / zero size = absent)."""
-
-    def __init__(self, name: str, paths: list[Path], boxes: np.ndarray) -> None:
-        self.name = name
-        self._paths = paths
-        self._boxes = boxes
-
-    def __len__(self) -> int:
-        return len(self._paths)
-
-    def frame(self, index: int) -> np.ndarray:
-        bgr = cv2.imread(str(self._paths[index]), cv2.IMREAD_COLOR)
-        if bgr is None:
-            from app.errors import UserError
-
-            raise UserError(f"{self.name}: cannot read image {self._paths[index]}")
-        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-
-    def box(self, index: int):
-        b = self._boxes[index]
-        if not np.all(np.isfinite(b)) or b[2] <= 0 or b[3] <= 0:
-            return None
-        return tuple(float(v) for v in b)
+def _image_file_video(name: str, paths: list[Path], boxes: np.ndarray) -> TrainingVideo:
+    """Image files (read on demand by the benchmark reader's :class:`ImageFileSequence`) as a training video."""
+    gt, valid = sanitize_boxes(boxes)
+    return _SequenceVideo(ImageFileSequence(name, paths, gt, valid))
 
 
 def trackingnet_videos(root: Path) -> list[TrainingVideo]:
@@ -127,7 +108,7 @@ def trackingnet_videos(root: Path) -> list[TrainingVideo]:
             if missing:
                 raise UserError(f"TrackingNet sequence {name}: frame {missing[0]} missing "
                                 f"({len(boxes)} annotations in {anno})")
-            videos.append(_ImageFileVideo(f"trackingnet/{name}", paths, boxes))
+            videos.append(_image_file_video(f"trackingnet/{name}", paths, boxes))
     return videos
 
 
@@ -151,5 +132,5 @@ def coco_videos(root: Path, split: str = "train2017", min_area_px: float = 64.0)
         if a.get("iscrowd") or a.get("area", 0) < min_area_px or a["image_id"] not in images:
             continue
         path = root / split / images[a["image_id"]]
-        videos.append(_ImageFileVideo(f"coco/{a['id']}", [path], np.array([a["bbox"]], np.float64)))
+        videos.append(_image_file_video(f"coco/{a['id']}", [path], np.array([a["bbox"]], np.float64)))
     return videos

@@ -50,7 +50,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _control_config(path: Optional[str]):
-    from control.config import ControlConfig
     from control.config_io import load_config
     from control.errors import ConfigError
 

@@ -16,8 +16,6 @@ import logging
 import signal
 import sys
 import threading
-import time
-from pathlib import Path
 from typing import Optional
 
 from app.errors import UserError

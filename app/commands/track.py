@@ -60,24 +60,13 @@ def _render_demo_clip(path: Path):
     """The demo input: 90 frames (6 s) of the built-in ``default`` scenario filmed by the synthetic aerial
     camera's scripted follower (seed 0, a scene the project's weights were not trained on), with exact
     ground truth. The command line is the composition root, so it may use ``sim_replay`` here."""
-    import cv2
-
+    from app.annotate import write_video
     from app.demo_video import DemoClip
     from sim_replay.synthetic.open_loop import render_sequence
     from sim_replay.synthetic.scenario import load_scenario
 
-    sc = load_scenario("default")
-    seq = render_sequence(sc, num_frames=90, seed=0)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    h, w = seq.frames[0].shape[:2]
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), seq.fps, (w, h))
-    if not writer.isOpened():
-        raise UserError(f"cannot write video {path} (OpenCV mp4v writer unavailable)")
-    try:
-        for f in seq.frames:
-            writer.write(cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
-    finally:
-        writer.release()
+    seq = render_sequence(load_scenario("default"), num_frames=90, seed=0)
+    write_video(path, seq.frames, seq.fps)
     return DemoClip(video_path=path, gt_boxes=seq.gt_boxes, fps=seq.fps)
 
 

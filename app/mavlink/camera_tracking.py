@@ -139,7 +139,7 @@ class CameraTrackingServer:
 
     def handle_command(self, msg: Any) -> None:
         """Handle a COMMAND_LONG addressed to the camera component and send its COMMAND_ACK."""
-        src_sys, src_comp = msg.get_srcSystem(), msg.get_srcComponent()
+        src_sys = msg.get_srcSystem()
         cmd = msg.command
         if src_sys not in self.cfg.gcs_system_ids:
             self.denied_commands += 1

@@ -9,6 +9,7 @@ Conventions:
 """
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
@@ -35,7 +36,7 @@ def sanitize_boxes(boxes: np.ndarray, absent: Optional[np.ndarray] = None) -> tu
     return gt, valid
 
 
-class Sequence:
+class Sequence(ABC):
     """One annotated video of a dataset.
 
     Subclasses provide :meth:`frame`. Attributes:
@@ -84,9 +85,9 @@ class Sequence:
         """Ground-truth box of frame 0 (pixels, top-left + size): the box a tracker is initialised with."""
         return tuple(float(v) for v in self.ground_truth[0])  # type: ignore[return-value]
 
-    def frame(self, index: int) -> np.ndarray:  # pragma: no cover - interface
+    @abstractmethod
+    def frame(self, index: int) -> np.ndarray:
         """Frame ``index`` (0-based) as an H x W x 3 uint8 RGB array."""
-        raise NotImplementedError
 
     def _check_index(self, index: int) -> int:
         if not 0 <= index < self.num_frames:

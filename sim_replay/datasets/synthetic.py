@@ -33,11 +33,9 @@ import numpy as np
 from sim_replay.datasets.errors import DatasetError
 from sim_replay.datasets.registry_types import SequenceEntry
 from sim_replay.datasets.sequence import InMemorySequence
-from sim_replay.synthetic.open_loop import iter_open_loop
+from sim_replay.synthetic.open_loop import MIN_VISIBLE_FRACTION, render_sequence
 from sim_replay.synthetic.scenario import Scenario, ScenarioError, builtin_scenarios, load_scenario
 
-#: A frame whose target is less visible than this (fraction of its projected area) has invalid ground truth.
-MIN_VISIBLE_FRACTION = 0.1
 #: Seeds from this value on are reserved for training data (held-out evaluation uses smaller seeds).
 TRAINING_SEED_START = 1000
 
@@ -63,24 +61,14 @@ class SyntheticSequence(InMemorySequence):
     """
 
     def __init__(self, scenario: Scenario, seed: int, num_frames: int) -> None:
-        boxes, vis, in_frame, occ, frames, distractor_seen = [], [], [], [], [], False
-        for f in iter_open_loop(scenario, num_frames, seed):
-            tb = f.target
-            frames.append(f.image)
-            boxes.append(tb.box_xywh if tb.box_xywh is not None and tb.visible_fraction >= MIN_VISIBLE_FRACTION
-                         else (np.nan,) * 4)
-            vis.append(tb.visible_fraction)
-            in_frame.append(tb.in_frame_fraction)
-            occ.append(tb.occluded_fraction)
-            distractor_seen |= any(d.visible_fraction > 0 for d in f.distractors)
+        r = render_sequence(scenario, num_frames, seed, min_visible=MIN_VISIBLE_FRACTION)
         self.scenario = scenario
         self.seed = seed
-        self.visible_fraction = np.asarray(vis, np.float64)
-        self.in_frame_fraction = np.asarray(in_frame, np.float64)
-        self.occluded_fraction = np.asarray(occ, np.float64)
-        gt = np.asarray(boxes, np.float64).reshape(-1, 4)
-        attributes = sequence_attributes(gt, self.in_frame_fraction, self.occluded_fraction, distractor_seen)
-        super().__init__(scenario.name, frames, gt, attributes=attributes, fps=scenario.camera.fps)
+        self.visible_fraction = r.visible_fraction
+        self.in_frame_fraction = r.in_frame_fraction
+        self.occluded_fraction = r.occluded_fraction
+        attributes = sequence_attributes(r.gt_boxes, r.in_frame_fraction, r.occluded_fraction, r.distractor_seen)
+        super().__init__(scenario.name, r.frames, r.gt_boxes, attributes=attributes, fps=r.fps)
 
     def __reduce__(self):
         return (SyntheticSequence, (self.scenario, self.seed, self.num_frames))

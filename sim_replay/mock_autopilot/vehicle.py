@@ -21,7 +21,7 @@ from app.mavlink.geometry import body_to_ned_xy, euler_to_quaternion, wrap_pi
 from app.mavlink.modes import AutopilotKind
 from sim_replay.mock_autopilot.config import MockConfig
 from sim_replay.mock_autopilot.dynamics import GimbalModel, MultirotorModel, VehicleState
-from sim_replay.mock_autopilot.personality import (EXTERNAL, HOLD, LAND, PX4_OBL_ACTIONS, TAKEOFF, decode_param,
+from sim_replay.mock_autopilot.personality import (EXTERNAL, LAND, PX4_OBL_ACTIONS, TAKEOFF, decode_param,
                                                    encode_param, personality)
 from sim_replay.mock_autopilot.transport import FaultInjector, MockLink
 

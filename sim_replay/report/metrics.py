@@ -14,8 +14,7 @@ from pathlib import Path
 from typing import Any, Optional
 
 from app.errors import UserError
-from app.flight_record import FlightRecord
-from app.flight_record import _clean as json_safe  # the record's own NaN -> null cleaner
+from app.flight_record import FlightRecord, json_safe
 from control.state_machine import FollowState
 from sim_replay.report.episodes import Episodes, Reacquisitions, episodes, reacquisitions, time_in_state_s
 from sim_replay.report.series import FlightSeries, flight_series

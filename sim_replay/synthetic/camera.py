@@ -9,7 +9,7 @@ in image pixels (top-left + size).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Optional
 
 import cv2
@@ -138,6 +138,7 @@ class SyntheticCamera:
         self.intrinsics = CameraIntrinsics.from_fov(c.width_px, c.height_px, math.radians(c.hfov_deg))
         i = self.intrinsics
         self.K = np.array([[i.fx_px, 0, i.cx_px], [0, i.fy_px, i.cy_px], [0, 0, 1.0]])
+        self._K_inv_T = np.linalg.inv(self.K).T
         self.ground = ground or build_ground(scenario)
         rng = np.random.default_rng(scenario.seed + 2000)
         self.objects: list[_Object] = []
@@ -175,8 +176,6 @@ class SyntheticCamera:
     def render(self, t_s: float, pose: CameraPose, effects: bool = True) -> RenderedFrame:
         """Render the scene at time ``t_s`` seen from ``pose``; ``effects`` adds lighting change, motion blur
         and sensor noise as configured in the scenario."""
-        c = self.scenario.camera
-        W, H = c.width_px, c.height_px
         img = self._render_ground(pose).astype(np.float32)
         truths: list[Optional[ObjectTruth]] = [None] * len(self.objects)
         masks = []
@@ -207,7 +206,7 @@ class SyntheticCamera:
         ground = cv2.warpPerspective(gm.pyramid[level], Hm, (W, H), flags=cv2.INTER_LINEAR,
                                      borderMode=cv2.BORDER_CONSTANT, borderValue=(90, 110, 70)).astype(np.float32)
         # Aerial haze / sky by distance along each ray, on a coarse grid (it varies smoothly).
-        rays = self._pix_coarse @ (np.linalg.inv(self.K).T @ R.T)
+        rays = self._pix_coarse @ (self._K_inv_T @ R.T)
         down = rays[:, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
             dist = np.where(down > 1e-6, pose.height_m * np.linalg.norm(rays, axis=1) / down, np.inf)
@@ -281,14 +280,14 @@ class SyntheticCamera:
             if o.kind == "tree":
                 ang = np.linspace(0, 2 * np.pi, 24, endpoint=False)
                 ne = np.column_stack([n0 + o.radius_m * np.cos(ang), e0 + o.radius_m * np.sin(ang)])
-                tex, half = self._canopy, (o.radius_m, o.radius_m)
+                tex = self._canopy
             else:
                 hd = math.radians(o.heading_deg)
                 fwd, right = np.array([math.cos(hd), math.sin(hd)]), np.array([-math.sin(hd), math.cos(hd)])
                 L, Wd = o.size_m
                 ne = np.array([np.array([n0, e0]) + a * fwd + b * right
                                for a, b in ((L / 2, -Wd / 2), (L / 2, Wd / 2), (-L / 2, Wd / 2), (-L / 2, -Wd / 2))])
-                tex, half = self._deck, None
+                tex = self._deck
             P = np.column_stack([ne, np.full(len(ne), -o.height_m)])
             uv, z = self.project(pose, P)
             if np.any(z < 0.5):

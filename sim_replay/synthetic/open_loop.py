@@ -12,6 +12,7 @@ from typing import Iterator, Optional
 import numpy as np
 
 from sim_replay.synthetic.camera import CameraPose, RenderedFrame, SyntheticCamera
+from sim_replay.synthetic.paths import PathMotion
 from sim_replay.synthetic.scenario import Scenario
 
 
@@ -41,9 +42,6 @@ def scripted_poses(scenario: Scenario, times_s: np.ndarray, follow: ScriptedFoll
                    seed: Optional[int] = None) -> list[CameraPose]:
     """Camera poses at ``times_s`` for the scripted follower of :func:`render_sequence`."""
     cam_rng = np.random.default_rng((scenario.seed if seed is None else seed) + 4000)
-    cam = SyntheticCamera.__new__(SyntheticCamera)  # geometry only; no ground needed
-    from sim_replay.synthetic.paths import PathMotion
-
     tgt = scenario.target
     motion = PathMotion(np.array(tgt.waypoints), np.array(tgt.speeds), tgt.start_offset_m, tgt.loop)
     v = scenario.vehicle
@@ -71,7 +69,7 @@ def scripted_poses(scenario: Scenario, times_s: np.ndarray, follow: ScriptedFoll
         if v.scripted_hover_after_s is not None and t >= v.scripted_hover_after_s:
             if hover_pos is None:
                 hover_pos = (cn, ce, heading)
-            cn, ce, yaw_fixed = hover_pos
+            cn, ce, _ = hover_pos
         h = v.height_m + 0.3 * follow.wobble_m * wob[2][i]
         rel_n, rel_e = st.north_m - cn, st.east_m - ce
         horiz = max(math.hypot(rel_n, rel_e), 0.5)
@@ -88,20 +86,26 @@ def scripted_poses(scenario: Scenario, times_s: np.ndarray, follow: ScriptedFoll
         yr = (p.yaw_rad - poses[j].yaw_rad) / dt if i else 0.0
         pr = (p.gimbal_pitch_rad - poses[j].gimbal_pitch_rad) / dt if i else 0.0
         out.append(dataclasses.replace(p, yaw_rate_rad_s=yr, pitch_rate_rad_s=pr))
-    del cam
     return out
 
 
+#: A frame whose target is less than this fraction visible has no ground-truth box (absent).
+MIN_VISIBLE_FRACTION = 0.1
+
+
 @dataclass
-class SyntheticSequence:
+class RenderedSequence:
     """A rendered open-loop sequence: RGB ``frames``, ``gt_boxes`` (N, 4) pixels with NaN rows where the
-    target is not visible, per-frame ``visible_fraction`` and ``occluded_fraction``, ``fps``."""
+    target is not visible, per-frame ``visible_fraction``, ``in_frame_fraction`` and ``occluded_fraction``
+    (0..1), whether a distractor was in view in any frame (``distractor_seen``), ``fps``."""
 
     name: str
     frames: list[np.ndarray]
     gt_boxes: np.ndarray
     visible_fraction: np.ndarray
+    in_frame_fraction: np.ndarray
     occluded_fraction: np.ndarray
+    distractor_seen: bool
     fps: float
 
 
@@ -120,16 +124,18 @@ def iter_open_loop(scenario: Scenario, num_frames: Optional[int] = None, seed: O
 
 
 def render_sequence(scenario: Scenario, num_frames: Optional[int] = None, seed: Optional[int] = None,
-                    min_visible: float = 0.1, effects: bool = True, stride: int = 1) -> SyntheticSequence:
+                    min_visible: float = MIN_VISIBLE_FRACTION, effects: bool = True, stride: int = 1) -> RenderedSequence:
     """Render a whole open-loop sequence in memory (every ``stride``-th of ``num_frames`` frames). Frames whose
     target is less than ``min_visible`` visible get a NaN ground-truth row (absent)."""
-    frames, boxes, vis, occ = [], [], [], []
+    frames, boxes, vis, in_frame, occ, distractor_seen = [], [], [], [], [], False
     for f in iter_open_loop(scenario, num_frames, seed, effects, stride=stride):
         frames.append(f.image)
         tb = f.target
         boxes.append(tb.box_xywh if tb.box_xywh is not None and tb.visible_fraction >= min_visible
                      else (np.nan,) * 4)
         vis.append(tb.visible_fraction)
+        in_frame.append(tb.in_frame_fraction)
         occ.append(tb.occluded_fraction)
-    return SyntheticSequence(scenario.name, frames, np.asarray(boxes, np.float64), np.asarray(vis),
-                             np.asarray(occ), scenario.camera.fps)
+        distractor_seen |= any(d.visible_fraction > 0 for d in f.distractors)
+    return RenderedSequence(scenario.name, frames, np.asarray(boxes, np.float64).reshape(-1, 4), np.asarray(vis),
+                            np.asarray(in_frame), np.asarray(occ), distractor_seen, scenario.camera.fps)

@@ -16,7 +16,7 @@ import pytest
 
 from control.camera_model import CameraIntrinsics
 from control.command import CommandMode
-from control.config import ControlConfig, PidGains
+from control.config import ControlConfig
 from control.follow import Follower
 from control.state_machine import FollowState
 from control.telemetry import VehicleTelemetry

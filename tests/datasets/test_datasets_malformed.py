@@ -4,7 +4,7 @@ from __future__ import annotations
 import pytest
 
 from app.cli import main
-from conftest import moving_boxes, write_boxes
+from dataset_layouts import moving_boxes, write_boxes
 from sim_replay.datasets import DatasetError, load_dataset
 
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import moving_boxes, write_boxes, write_frames
-from sim_replay.datasets import FORMATS, DatasetError, InMemorySequence, load_dataset
+from dataset_layouts import moving_boxes, write_boxes, write_frames
+from sim_replay.datasets import FORMATS, InMemorySequence, load_dataset
 from sim_replay.datasets.annotations import read_box_file
 from sim_replay.datasets.uav123_table import UAV123_10FPS_SEQUENCES, UAV123_ATTRIBUTES, UAV123_SEQUENCES
 

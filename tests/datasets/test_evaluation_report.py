@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from conftest import moving_boxes
+from dataset_layouts import moving_boxes
 from sim_replay.datasets import load_dataset
 from sim_replay.evaluation import (InvalidGTPolicy, ResultsError, evaluate_results, find_result_file,
                                    format_tables, is_complete, write_sequence_results)

@@ -11,7 +11,7 @@ from app.mavlink.camera_tracking import StopTrackingRequest, TrackRectangleReque
 from app.mavlink.config import CameraTrackingConfig, GimbalConfig
 from sim_replay.mock_autopilot import GimbalModelConfig
 
-from conftest import recv_type, wait_until
+from mavlink_helpers import recv_type, wait_until
 
 
 @pytest.mark.parametrize("personality", ["ardupilot", "px4"])

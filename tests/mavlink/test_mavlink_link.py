@@ -12,7 +12,7 @@ from app.mavlink.errors import CommandRejected, DiscoveryTimeout, LinkConfigErro
 from app.mavlink.link import AutopilotLink
 from app.mavlink.modes import AutopilotKind
 
-from conftest import free_udp_port, wait_until
+from mavlink_helpers import free_udp_port, wait_until
 
 PERSONALITIES = ["ardupilot", "px4"]
 

@@ -12,7 +12,7 @@ from app.mavlink.config import CameraTrackingConfig, LinkConfig, SigningConfig
 from app.mavlink.errors import LinkConfigError
 from app.mavlink.link import AutopilotLink
 
-from conftest import free_udp_port, recv_type, wait_until
+from mavlink_helpers import free_udp_port, recv_type, wait_until
 
 
 def _frames(rng: random.Random, n: int) -> list[bytes]:

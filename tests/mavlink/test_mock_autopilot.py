@@ -10,7 +10,7 @@ from app.mavlink._pymavlink import mav
 from app.mavlink.modes import px4_custom_mode, PX4_MAIN_POSCTL
 from sim_replay.mock_autopilot import FaultConfig
 
-from conftest import recv_type, wait_until
+from mavlink_helpers import recv_type, wait_until
 
 
 def _cmd(gcs, command, *params, target=(1, 1), timeout_s=5.0):

@@ -11,7 +11,7 @@ from mavsdk.plugins.action import Action  # noqa: E402
 from mavsdk.plugins.offboard import Offboard, VelocityBodyYawspeed  # noqa: E402
 from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
 
-from conftest import wait_until  # noqa: E402
+from mavlink_helpers import wait_until  # noqa: E402
 
 # MAVSDK FlightMode enum values
 POSCTL, HOLD, OFFBOARD = 11, 3, 7

@@ -5,7 +5,7 @@ from pathlib import Path
 
 from control.config import ControlConfig
 from sim_replay.closed_loop import FlightOptions, FlightResult, control_for_scenario, fly
-from sim_replay.synthetic.scenario import Scenario, load_scenario
+from sim_replay.synthetic.scenario import Scenario
 from tracker.factory import create_tracker
 
 BRIDGE_SCENARIO = """

@@ -7,10 +7,8 @@ import socket
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import cv2
-import numpy as np
 import pytest
 
 from app.cli import main

@@ -18,7 +18,7 @@ from tracker.models import build_sglatrack
 from tracker.sglatrack import SGLATrackTracker
 from tracker.training.data import InMemoryVideo, PairSampler, SamplingConfig, WeightedSource
 from tracker.training.imagenet_init import load_imagenet_backbone, resize_pos_embed
-from tracker.training.trainer import OptimConfig, TrainConfig, Trainer, export_weights
+from tracker.training.trainer import TrainConfig, Trainer, export_weights
 
 
 def _toy_videos(n_videos: int = 3, n_frames: int = 12, seed: int = 0) -> list[InMemoryVideo]:

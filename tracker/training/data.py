@@ -95,9 +95,6 @@ class PairSampler:
         self._mean = np.array(IMAGENET_MEAN, np.float32)
         self._std = np.array(IMAGENET_STD, np.float32)
 
-    def _valid_frames(self, video: TrainingVideo) -> list[int]:
-        return [i for i in range(len(video)) if video.box(i) is not None]
-
     def sample(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One pair: template crop (128,128,3) uint8, search crop (256,256,3) uint8, search box (4,) normalised."""
         c = self.cfg
