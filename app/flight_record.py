@@ -7,7 +7,8 @@ Line types (key ``type``):
   configuration as a nested dict, see ``sglafollow config --defaults``).
 * ``frame`` (one per processed frame):
     - ``frame`` (index), ``t_s`` (capture timestamp, seconds; simulated seconds in a simulation),
-    - ``latency_ms``: ``capture_to_tracker``, ``tracker``, ``filter_controller``, ``send``, ``total``
+    - ``latency_ms``: ``capture_to_tracker``, ``tracker``, ``filter_controller`` (= ``filter`` + ``controller``:
+      box filter, then telemetry, state machine, controllers and limits), ``send``, ``total``
       (milliseconds from capture to the end of sending),
     - ``tracker``: ``box_xywh`` (pixels or null), ``score`` (0..1), ``selected_block``, ``prior_used``,
       ``active`` (a target is being tracked),

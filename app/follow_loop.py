@@ -217,8 +217,10 @@ class FollowLoop:
             self._on_transition(tr)
         self._publish_tracking(step, frame)
         t3 = time.monotonic()
+        filter_ms = min(self.follower.last_filter_ms, (t2 - t1) * 1e3)
         latency = {"capture_to_tracker": capture_to_tracker, "tracker": (t1 - t0) * 1e3,
-                   "filter_controller": (t2 - t1) * 1e3, "send": (t3 - t2) * 1e3}
+                   "filter_controller": (t2 - t1) * 1e3, "filter": filter_ms,
+                   "controller": (t2 - t1) * 1e3 - filter_ms, "send": (t3 - t2) * 1e3}
         latency["total"] = capture_to_tracker + (t3 - t0) * 1e3
         out = LoopStep(frame.index if frame is not None else -1, t, result, step, sent_sp, sent_gimbal, latency)
         self.frames += 1

@@ -12,6 +12,7 @@ inputs gives a ``HOLD`` with a reason, never a NaN setpoint.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -72,6 +73,8 @@ class Follower:
         self.config = validate_config(config or ControlConfig())
         cfg = self.config
         self.filter = BoxKalmanFilter(cfg.filter)
+        #: Wall time of the last step's box-filter update (ms; 0 when the step did not reach the filter).
+        self.last_filter_ms = 0.0
         self.state_machine = FollowStateMachine(cfg.state_machine)
         self.distance = DistanceEstimator(cfg)
         self.yaw = YawRateController(cfg)
@@ -137,6 +140,7 @@ class Follower:
         """
         transitions = self._pending
         self._pending = []
+        self.last_filter_ms = 0.0
         time_problem = None
         if not isinstance(t_s, (int, float)) or not math.isfinite(t_s):
             time_problem = f"invalid timestamp {t_s!r}"
@@ -169,7 +173,9 @@ class Follower:
         except (ValueError, TypeError, IndexError) as exc:
             return self._result(t_s, self._hold(f"invalid camera: {exc}", telemetry), transitions)
 
+        t_filter = time.perf_counter()
         update, seen, miss_reason = self._filter_step(t_s, box_xywh, score, telemetry, previous_telemetry, dt, cam)
+        self.last_filter_ms = (time.perf_counter() - t_filter) * 1e3
         before = self.state
         sm_transition = self.state_machine.update(t_s, seen, score if math.isfinite(score) else 0.0, miss_reason)
         if sm_transition is not None:

@@ -148,7 +148,7 @@ def build_validation(tf: TrainingFile, progress: bool = True) -> tuple[Any, Call
     from sim_replay.synthetic.open_loop import render_sequence
     from sim_replay.synthetic.scenario import load_scenario
     from sim_replay.training_data import render_synthetic_videos
-    from tracker.sglatrack import SGLATrackTracker
+    from tracker.sglatrack import SGLATrackConfig, SGLATrackTracker
     from tracker.training.data import PairSampler, WeightedSource
 
     v = tf.validation
@@ -162,7 +162,9 @@ def build_validation(tf: TrainingFile, progress: bool = True) -> tuple[Any, Call
         seqs.append(InMemorySequence(name, r.frames, r.gt_boxes, fps=r.fps))
 
     def validate(model: Any) -> dict[str, float]:
-        tracker = SGLATrackTracker(model)
+        # The weights change between epochs: the eager backend reads them live (exported graphs would be
+        # a stale snapshot and cost a conversion per epoch).
+        tracker = SGLATrackTracker(model, SGLATrackConfig(variant=model.cfg.name, backend="eager"))
         aucs = []
         for s in seqs:
             tracker.initialize(s.frame(0), tuple(s.ground_truth[0]))

@@ -4,12 +4,29 @@ clear reason when they are absent (a user's machine), never pass silently."""
 from __future__ import annotations
 
 import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+_CACHE_DIR: tempfile.TemporaryDirectory | None = None
+
+
+def pytest_configure(config) -> None:
+    """Converted inference graphs (tracker.inference.graph_cache) go to a per-session folder, not the
+    user's cache, unless SGLAFOLLOW_CACHE_DIR is set; CLI subprocesses inherit it."""
+    global _CACHE_DIR
+    if "SGLAFOLLOW_CACHE_DIR" not in os.environ:
+        _CACHE_DIR = tempfile.TemporaryDirectory(prefix="sglafollow-test-cache-")
+        os.environ["SGLAFOLLOW_CACHE_DIR"] = _CACHE_DIR.name
+
+
+def pytest_unconfigure(config) -> None:
+    if _CACHE_DIR is not None:
+        os.environ.pop("SGLAFOLLOW_CACHE_DIR", None)
+        _CACHE_DIR.cleanup()
 
 
 def golden_root() -> Path:

@@ -43,8 +43,20 @@ def crop_size(box_xywh: tuple[float, float, float, float], factor: float) -> int
     return size
 
 
+class CropBuffer:
+    """A reusable ``size`` x ``size`` x 3 uint8 output for :func:`sample_target` (no per-frame allocation).
+
+    A crop written into it is overwritten by the next one: use it where one crop is consumed at a time.
+    """
+
+    def __init__(self, size: int) -> None:
+        self.size = int(size)
+        self.image = np.empty((self.size, self.size, 3), dtype=np.uint8)
+
+
 def sample_target(
-    image: np.ndarray, box_xywh: tuple[float, float, float, float], factor: float, out_size: int
+    image: np.ndarray, box_xywh: tuple[float, float, float, float], factor: float, out_size: int,
+    out: CropBuffer | None = None,
 ) -> Crop:
     """Cut a ``factor``-times context square centred on ``box_xywh``, zero-padded, resized to ``out_size``.
 
@@ -52,6 +64,10 @@ def sample_target(
     right/bottom padding (the last image column/row is not used when the crop reaches the border), constant
     zero padding and ``cv2.resize`` INTER_LINEAR on uint8. Unlike the official code, a crop that does not
     overlap the image at all yields an all-black crop instead of an exception.
+
+    Faster than the official code, with identical pixels: a crop inside the frame is resized straight from a
+    view of the frame (no padded copy), and ``out`` (a :class:`CropBuffer` of ``out_size``) receives the
+    resized pixels without a new allocation.
     """
     x, y, w, h = (float(v) for v in box_xywh)
     sz = crop_size((x, y, w, h), factor)
@@ -65,10 +81,13 @@ def sample_target(
     xs, xe = x1 + x1_pad, x2 - x2_pad
     if ye <= ys or xe <= xs:
         padded = np.zeros((sz, sz, 3), dtype=np.uint8)
+    elif x1_pad or y1_pad or x2_pad or y2_pad:
+        padded = cv2.copyMakeBorder(image[ys:ye, xs:xe], y1_pad, y2_pad, x1_pad, x2_pad, cv2.BORDER_CONSTANT)
     else:
-        padded = cv2.copyMakeBorder(np.ascontiguousarray(image[ys:ye, xs:xe]), y1_pad, y2_pad, x1_pad, x2_pad,
-                                    cv2.BORDER_CONSTANT)
-    resized = cv2.resize(padded, (out_size, out_size))
+        padded = image[ys:ye, xs:xe]
+    if out is not None and out.size != out_size:
+        raise ValueError(f"crop buffer is {out.size} px, the crop is {out_size} px")
+    resized = cv2.resize(padded, (out_size, out_size), dst=None if out is None else out.image)
     return Crop(image=resized, crop_size_px=sz, origin_xy=(x1, y1), resize_factor=out_size / sz)
 
 

@@ -15,9 +15,11 @@ import torch
 from tracker.checkpoint import load_into
 from tracker.errors import TrackerError
 from tracker.interface import BoxXYWH, Tracker, TrackResult, validate_box, validate_frame
+from tracker.inference import BACKEND_NAMES, BackendOptions, create_backend, decode_maps
+from tracker.inference.base import MAP_SCORE
 from tracker.models import INFERENCE_MODES, SGLATrack, build_sglatrack
 from tracker.postprocessing import clip_box, map_box_back
-from tracker.preprocessing import Normalizer, hann_window, sample_target
+from tracker.preprocessing import CropBuffer, sample_target
 
 
 @dataclass
@@ -33,8 +35,13 @@ class SGLATrackConfig:
         use_hann_window: multiply the score map by the cosine window before taking the peak (official: on).
         clip_margin_px: ``clip_box`` margin in pixels (official: 10).
         device: ``cpu`` (default) or ``cuda`` / ``cuda:N`` (only when asked and present).
-        fused_attn: use fused scaled-dot-product attention (faster; differs from the official explicit path
-            by ~1e-6 in features and ~1e-4 px in boxes).
+        fused_attn: ``eager`` backend only: fused scaled-dot-product attention (differs from the official
+            explicit path by ~1e-6 in features and ~1e-4 px in boxes).
+        backend: inference backend (:data:`tracker.inference.BACKEND_NAMES`): ``auto`` (default: the fastest
+            this machine runs for the mode, see :mod:`tracker.inference.registry`), ``eager`` (the bit-exact
+            float32 reference), ``torch-fp32``, ``torch-bf16``, ``openvino``, ``openvino-fp32``,
+            ``onnxruntime``, ``cuda-fp16``.
+        threads: CPU threads of the OpenVINO / ONNX Runtime backends (default: torch's thread count).
     """
 
     variant: str = "deit"
@@ -45,6 +52,8 @@ class SGLATrackConfig:
     clip_margin_px: float = 10.0
     device: str = "cpu"
     fused_attn: bool = False
+    backend: str = "auto"
+    threads: Optional[int] = None
 
     def validate(self) -> None:
         if self.mode not in INFERENCE_MODES:
@@ -53,6 +62,10 @@ class SGLATrackConfig:
             raise TrackerError(f"saturation_threshold must be in (0, 1), got {self.saturation_threshold}")
         if not 6 <= self.fixed_block <= 11:
             raise TrackerError(f"fixed_block must be one of the later blocks 6..11, got {self.fixed_block}")
+        if self.backend not in BACKEND_NAMES:
+            raise TrackerError(f"unknown inference backend {self.backend!r}; choose one of: {', '.join(BACKEND_NAMES)}")
+        if self.threads is not None and not self.threads >= 1:
+            raise TrackerError(f"threads must be at least 1, got {self.threads}")
 
 
 def resolve_device(name: str) -> torch.device:
@@ -77,13 +90,16 @@ class SGLATrackTracker(Tracker):
         self.config = config or SGLATrackConfig(variant=network.cfg.name)
         self.config.validate()
         self.device = resolve_device(self.config.device)
-        self.network = network.to(self.device).eval()
-        self.network.backbone.set_fused_attn(self.config.fused_attn)
+        self.network = network
+        c = self.config
+        self.backend = create_backend(c.backend, network, BackendOptions(
+            mode=c.mode, saturation_threshold=c.saturation_threshold, fixed_block=c.fixed_block,
+            use_hann_window=c.use_hann_window, device=str(self.device), fused_attn=c.fused_attn, threads=c.threads),
+            self.device)
         vc = network.cfg
         self._vc = vc
-        self._normalize = Normalizer(self.device)
-        self._window = hann_window(vc.search_grid, self.device)
-        self._template: Optional[torch.Tensor] = None
+        self._search_buf = CropBuffer(vc.search_size_px)
+        self._initialized = False
         self.state: Optional[BoxXYWH] = None
 
     @classmethod
@@ -99,41 +115,34 @@ class SGLATrackTracker(Tracker):
         frame = validate_frame(frame)
         box = validate_box(box_xywh, frame.shape, "init box")
         crop = sample_target(frame, box, self._vc.template_factor, self._vc.template_size_px)
-        self._template = self._normalize(crop.image)
+        self.backend.set_template(crop.image)
+        self._initialized = True
         self.state = box
 
-    @torch.inference_mode()
     def track(self, frame: np.ndarray, prior_box: Optional[Sequence[float]] = None) -> TrackResult:
-        self._require_initialized(self._template is not None)
+        self._require_initialized(self._initialized)
         t0 = time.perf_counter()
         frame = validate_frame(frame)
         H, W = frame.shape[:2]
         prior_used = prior_box is not None
         state = validate_box(prior_box, frame.shape, "prior_box") if prior_used else self.state
         vc = self._vc
-        crop = sample_target(frame, state, vc.search_factor, vc.search_size_px)
-        search = self._normalize(crop.image)
+        crop = sample_target(frame, state, vc.search_factor, vc.search_size_px, out=self._search_buf)
         t1 = time.perf_counter()
-        out = self.network(self._template, search, mode=self.config.mode,
-                           saturation_threshold=self.config.saturation_threshold,
-                           fixed_block=self.config.fixed_block)
-        score_map = out.score_map * self._window if self.config.use_hann_window else out.score_map
-        boxes, peak, _ = self.network.box_head.decode(score_map, out.size_map, out.offset_map)
-        pred = (boxes.view(-1, 4).mean(dim=0) * vc.search_size_px / crop.resize_factor).tolist()
-        raw_peak = float(out.score_map.max())
-        score = float(peak[0])
-        if self.device.type == "cuda":
-            torch.cuda.synchronize(self.device)
+        out = self.backend.run(crop.image)
         t2 = time.perf_counter()
+        (cx, cy, w, h), score, _ = decode_maps(out.maps)
+        # Official: the crop-normalised box (float32) * search size / resize factor, in float32.
+        scale = np.float32(vc.search_size_px)
+        rf = np.float32(crop.resize_factor)
+        pred = [float(np.float32(v) * scale / rf) for v in (cx, cy, w, h)]
         new_state = clip_box(map_box_back(pred, state, crop.resize_factor, vc.search_size_px), H, W,
                              margin=self.config.clip_margin_px)
         self.state = new_state
         t3 = time.perf_counter()
-        bb = out.backbone
-        sel = None if bb.selected_block is None else int(bb.selected_block[0])
         return TrackResult(
-            box_xywh=new_state, score=score, selected_block=sel, blocks_run=tuple(bb.blocks_run),
+            box_xywh=new_state, score=score, selected_block=out.selected_block, blocks_run=out.blocks_run,
             latency_ms={"preprocess": (t1 - t0) * 1e3, "network": (t2 - t1) * 1e3,
                         "postprocess": (t3 - t2) * 1e3, "total": (t3 - t0) * 1e3},
-            prior_used=prior_used, raw_score=raw_peak,
+            prior_used=prior_used, raw_score=float(out.maps[MAP_SCORE].max()),
         )

@@ -15,6 +15,7 @@ import math
 import sys
 from pathlib import Path
 
+from app.commands.backend_option import add_backend_options
 from app.commands.dataset_options import add_dataset_arguments, dataset_options, load_from_args, output_report
 from app.errors import UserError
 from tracker.factory import TRACKER_NAMES
@@ -30,6 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--variant", default="deit", choices=("deit", "vit", "eva"), help="SGLATrack variant")
     p.add_argument("--mode", default="direct", choices=INFERENCE_MODES, help="SGLATrack inference mode")
     p.add_argument("--device", default="cpu", help="cpu (default) or cuda")
+    add_backend_options(p)
     p.add_argument("--out", required=True, metavar="DIR", help="result folder (resumable)")
     p.add_argument("--workers", type=int, default=1, metavar="N", help="parallel processes (default 1)")
     p.add_argument("--ray-address", metavar="ADDRESS",
@@ -81,12 +83,14 @@ def run(args: argparse.Namespace) -> int:
             print("sglatrack: using the project's weights (trained on synthetic aerial scenes only)", file=sys.stderr)
         # Fail before any data is read or rendered: a missing or wrong checkpoint is a user error.
         create_tracker("sglatrack", checkpoint=checkpoint,
-                       config=SGLATrackConfig(variant=args.variant, mode=args.mode, device=args.device))
+                       config=SGLATrackConfig(variant=args.variant, mode=args.mode, device=args.device,
+                                              backend=args.backend, threads=args.threads))
     link = _link_config(args)
     dataset = load_from_args(args)
     config = BenchmarkConfig(tracker=args.tracker, checkpoint=checkpoint,
                              tracker_config=SGLATrackConfig(variant=args.variant, mode=args.mode,
-                                                            device=args.device),
+                                                            device=args.device, backend=args.backend,
+                                                            threads=args.threads),
                              workers=args.workers, skip_bad=args.skip_bad, through_link=link,
                              ray_address=args.ray_address)
     out = Path(args.out)

@@ -14,6 +14,7 @@ from typing import Optional
 
 import numpy as np
 
+from app.commands.backend_option import add_backend_options
 from app.errors import UserError
 from app.frame_sources import open_source
 from tracker.factory import TRACKER_NAMES, create_tracker
@@ -47,6 +48,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--variant", default="deit", choices=("deit", "vit", "eva"), help="SGLATrack variant")
     p.add_argument("--mode", default="direct", choices=INFERENCE_MODES, help="SGLATrack inference mode")
     p.add_argument("--device", default="cpu", help="cpu (default) or cuda")
+    add_backend_options(p)
     p.add_argument("--output", metavar="FILE", help="result file (default: results/<input>_<tracker>.txt)")
     p.add_argument("--video", metavar="OUT.mp4", help="write the annotated frames to this video")
     p.add_argument("--fps", type=float, default=30.0, help="frame rate of image sequences (default 30)")
@@ -93,7 +95,8 @@ def run(args: argparse.Namespace) -> int:
         output = Path(args.output or Path("results") / f"{Path(src.rstrip('/')).stem or 'input'}_{args.tracker}.txt")
         video = args.video
     source = open_source(src, fps=args.fps)
-    config = SGLATrackConfig(variant=args.variant, mode=args.mode, device=args.device)
+    config = SGLATrackConfig(variant=args.variant, mode=args.mode, device=args.device,
+                                   backend=args.backend, threads=args.threads)
     checkpoint = args.checkpoint
     if args.tracker == "sglatrack" and checkpoint is None and args.variant == "deit":
         from tracker.weights import project_weights

@@ -22,6 +22,9 @@ def network():
 
 
 def _tracker(network, **kw) -> SGLATrackTracker:
+    """The tracker wrapper's behaviour does not depend on the backend: test it on the eager reference (the
+    other backends are checked against it in test_tracker_backends.py)."""
+    kw.setdefault("backend", "eager")
     return SGLATrackTracker(network, SGLATrackConfig(**kw))
 
 
@@ -152,7 +155,7 @@ def test_cuda_only_when_asked_and_present(network):
 def test_other_variants_build_and_track(variant):
     torch.manual_seed(0)
     net = build_sglatrack(variant)
-    t = SGLATrackTracker(net, SGLATrackConfig(variant=variant))
+    t = SGLATrackTracker(net, SGLATrackConfig(variant=variant, backend="eager"))
     t.initialize(_frame(0), (100, 100, 40, 30))
     r = t.track(_frame(1))
     assert len(r.blocks_run) == 7 and np.all(np.isfinite(r.box_xywh))

@@ -13,7 +13,7 @@ BOX_TOL_PX = 1e-3
 
 @pytest.fixture(scope="module")
 def tracker(golden_checkpoint):
-    return SGLATrackTracker.from_checkpoint(golden_checkpoint)
+    return SGLATrackTracker.from_checkpoint(golden_checkpoint, SGLATrackConfig(backend="eager"))
 
 
 def test_template_crop_and_tensor(golden_sequence):
@@ -73,8 +73,8 @@ def test_network_decode_on_golden_crops(tracker, golden_sequence):
     for i, t in enumerate(d["open_crop_frames"]):
         search = Normalizer()(d["open_search_crops"][i])
         with torch.no_grad():
-            out = net(tracker._template, search)
-        boxes, _, idx = net.box_head.decode(out.score_map * tracker._window, out.size_map, out.offset_map)
+            out = net(tracker.backend.template, search)
+        boxes, _, idx = net.box_head.decode(out.score_map * tracker.backend.window, out.size_map, out.offset_map)
         np.testing.assert_allclose(boxes[0].numpy(), d["open_pred_box_norm"][t - 1], rtol=0, atol=1e-5)
         assert int(idx[0]) == d["open_argmax_hann"][t - 1]
         _, _, idx_raw = net.box_head.decode(out.score_map, out.size_map, out.offset_map)
@@ -84,7 +84,7 @@ def test_network_decode_on_golden_crops(tracker, golden_sequence):
 
 def test_fused_attention_stays_within_documented_tolerance(golden_checkpoint, golden_sequence):
     d = golden_sequence
-    fast = SGLATrackTracker.from_checkpoint(golden_checkpoint, SGLATrackConfig(fused_attn=True))
+    fast = SGLATrackTracker.from_checkpoint(golden_checkpoint, SGLATrackConfig(backend="eager", fused_attn=True))
     fast.initialize(d["frames"][0], d["init_box"])
     for t in range(1, 40):
         r = fast.track(d["frames"][t], prior_box=d["openloop_states"][t])
