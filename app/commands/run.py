@@ -18,6 +18,7 @@ import sys
 import threading
 from typing import Optional
 
+from app.commands.backend_option import add_backend_options
 from app.errors import UserError
 
 
@@ -37,6 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--video", metavar="FILE", help="write the annotated video")
     p.add_argument("--fps", type=float, default=30.0, help="frame rate of image sequences (default 30)")
     p.add_argument("--device", default="cpu", help="tracker device: cpu (default) or cuda")
+    add_backend_options(p)
     p.add_argument("--max-frames", type=int, metavar="N", help="stop after N frames")
     p.add_argument("--gcs-sysid", type=int, action="append", metavar="ID",
                    help="ground-station system id allowed to send tracking commands (repeatable; default 255, 245)")
@@ -78,7 +80,8 @@ def run(args: argparse.Namespace) -> int:
             logging.getLogger("sglafollow").warning(
                 "no --checkpoint: using the project's SGLATrack weights, trained on synthetic aerial scenes only; "
                 "for real flights pass the official checkpoint")
-    tracker = create_tracker(tracker_name, checkpoint=checkpoint, config=SGLATrackConfig(device=args.device))
+    tracker = create_tracker(tracker_name, checkpoint=checkpoint,
+                             config=SGLATrackConfig(device=args.device, backend=args.backend, threads=args.threads))
     source = open_live_source(args.source, fps=args.fps)
     extra = {}
     if args.gcs_sysid:

@@ -88,6 +88,25 @@ def test_cuda_fp16_on_the_golden_open_loop_run(golden_checkpoint, golden_sequenc
     _lowp_check(golden_checkpoint, golden_sequence, "cuda-fp16", device="cuda")
 
 
+def test_fp16_graphs_of_cuda_fp16_on_the_cpu(golden_checkpoint, golden_sequence):
+    """What cuda-fp16 runs (the split graphs in float16), checked here in CPU float16 arithmetic so that the
+    code path is covered without a GPU (the test above runs it on CUDA where one is present)."""
+    from tracker.inference.base import BackendOptions
+    from tracker.inference.split import TorchSplitBackend
+
+    d = golden_sequence
+    ref = SGLATrackTracker.from_checkpoint(golden_checkpoint, _cfg("eager"))
+    fp16 = TorchSplitBackend(ref.network, BackendOptions(), "cuda-fp16", torch.float16, torch.device("cpu"))
+    template = sample_target(d["frames"][0], tuple(d["init_box"]), 2.0, 128).image
+    ref.backend.set_template(template)
+    fp16.set_template(template)
+    for k in range(1, 40, 4):
+        crop = sample_target(d["frames"][k], tuple(d["openloop_states"][k]), 4.0, 256)
+        a, b = ref.backend.run(crop.image), fp16.run(crop.image)
+        assert b.selected_block == a.selected_block == d["open_selected_block"][k - 1], k
+        assert np.abs(a.maps - b.maps).max() < 0.02, k  # measured about 4e-3
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(not LOWP_BACKENDS or project_weights() is None,
                     reason="needs a CPU with bfloat16 units and the shipped weights")

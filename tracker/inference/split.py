@@ -6,7 +6,6 @@ tail graph. The template tokens are computed once per target, in float32, by the
 """
 from __future__ import annotations
 
-import copy
 from abc import abstractmethod
 
 import numpy as np
@@ -40,7 +39,7 @@ class SplitGraphBackend(InferenceBackend):
         network = network.eval()
         self._lstar = network.cfg.selection_layer
         self._network = network  # for the once-per-target template embedding (float32, CPU)
-        self._mlp = copy.deepcopy(network.backbone.MLP).float().cpu().eval()
+        self._mlp = _SelectionMLP(network)
         stem, tails = build_graphs(network, options.mode, options.fixed_block, options.use_hann_window,
                                    self.fused_attn)
         self._compile(stem, tails)
@@ -67,20 +66,38 @@ class SplitGraphBackend(InferenceBackend):
         z = template_tokens(self._network, torch.from_numpy(np.ascontiguousarray(template_crop_u8))[None])
         self._load_template(np.ascontiguousarray(z.numpy(), dtype=np.float32))
 
-    @torch.inference_mode()
     def run(self, search_crop_u8: np.ndarray) -> BackendOutput:
         v = self._run_stem(search_crop_u8[None])
         first = tuple(range(self._lstar))
         mode = self.options.mode
         if mode == "direct":
-            pro = self._mlp(torch.from_numpy(np.ascontiguousarray(v, dtype=np.float32))[None])
-            k = self._lstar + int(torch.argmax(pro, dim=1)[0])
+            k = self._lstar + self._mlp.choice(v)
             return BackendOutput(self._run_tail(k), k, first + (k,))
         if mode == "fixed":
             k = int(self.options.fixed_block)
             return BackendOutput(self._run_tail(k), None, first + (k,))
         maps = self._run_tail(FULL_TAIL)
         return BackendOutput(maps, None, first + tuple(range(self._lstar, self._network.cfg.depth)))
+
+
+class _SelectionMLP:
+    """The selection module ``sigmoid(fc2(relu(fc1(v))))`` in float32 numpy (a few microseconds; no torch
+    dispatch on the exported backends' per-frame path)."""
+
+    def __init__(self, network: SGLATrack) -> None:
+        mlp = network.backbone.MLP
+        self.w1 = mlp.fc1.weight.detach().float().cpu().numpy()
+        self.b1 = mlp.fc1.bias.detach().float().cpu().numpy()
+        self.w2 = mlp.fc2.weight.detach().float().cpu().numpy()
+        self.b2 = mlp.fc2.bias.detach().float().cpu().numpy()
+
+    def choice(self, v: np.ndarray) -> int:
+        """Index (0-based, among the candidates) of the largest sigmoid output for the (N,) channel-0 features;
+        the first one on ties, as ``torch.argmax``."""
+        v = np.asarray(v, dtype=np.float32)
+        h = np.maximum(self.w1 @ v + self.b1, np.float32(0))
+        logits = self.w2 @ h + self.b2
+        return int(np.argmax(np.float32(1) / (np.float32(1) + np.exp(-logits))))
 
 
 class TorchSplitBackend(SplitGraphBackend):
@@ -107,11 +124,13 @@ class TorchSplitBackend(SplitGraphBackend):
     def _load_template(self, z_tokens: np.ndarray) -> None:
         self._z = torch.from_numpy(z_tokens).to(self.device, self.dtype)
 
+    @torch.inference_mode()
     def _run_stem(self, search_u8: np.ndarray) -> np.ndarray:
         x = torch.from_numpy(search_u8).to(self.device, non_blocking=True)
         self._tokens = self._stem(self._z, x)
         return self._tokens[0, :, 0].float().cpu().numpy()
 
+    @torch.inference_mode()
     def _run_tail(self, key: int | str) -> np.ndarray:
         return self._tails[key](self._tokens)[0].float().cpu().numpy()
 
