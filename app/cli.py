@@ -27,6 +27,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "app.commands.evaluate",
     "app.commands.benchmark",
     "app.commands.report",
+    "app.commands.tune",
 )
 
 

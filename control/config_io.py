@@ -111,6 +111,25 @@ def validate_config(cfg: ControlConfig, source: str = "<config>") -> ControlConf
     return cfg
 
 
+def check_key_value(key: str, value: Any) -> list[tuple[str, str]]:
+    """Problems of setting the dotted leaf ``key`` to ``value`` (every other key at its default), found by the
+    same checks as :func:`config_from_dict`: an unknown key (with a suggestion), a table named instead of a
+    key, a wrong type, an out-of-range value. Cross-key rules are not checked. Returns ``(dotted name at
+    fault, problem)`` pairs, e.g. ``("yaw.pid.kpp", "unknown key (did you mean 'yaw.pid.kp'?)")`` or
+    ``("yaw.pid.kp", "-1 is out of range (must be >= 0)")``; empty when ``value`` is valid for ``key``."""
+    data: dict[str, Any] = {}
+    node = data
+    parts = key.split(".")
+    for part in parts[:-1]:
+        node = node.setdefault(part, {})
+    node[parts[-1]] = value
+    errors: list[str] = []
+    cfg = _build(ControlConfig(), data, "", errors)
+    if not errors:
+        errors.extend(_check_values(cfg, cross_checks=False))
+    return [tuple(e.split(": ", 1)) for e in errors]  # type: ignore[misc]
+
+
 def _build(default: Any, data: Any, prefix: str, errors: list[str]) -> Any:
     """``default`` (a config dataclass instance) with the keys of ``data`` replaced, recursively."""
     cls = type(default)

@@ -11,7 +11,8 @@ from pathlib import Path
 
 DOCS = Path(__file__).resolve().parent
 README = DOCS.parent / "README.md"
-SECTIONS = ("tracker.md", "replay.md", "control.md", "mavlink.md", "benchmarks.md", "report.md", "training.md")
+SECTIONS = ("tracker.md", "replay.md", "control.md", "mavlink.md", "benchmarks.md", "report.md", "training.md",
+            "tuning.md")
 
 
 def build() -> str:

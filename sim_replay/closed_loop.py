@@ -67,6 +67,9 @@ class FlightOptions:
         link_cut_at_s, link_restore_at_s: scenario times of a link cut / restore.
         record_path, video_path: outputs (``None``: not written).
         progress: print a progress line to stderr about once a second.
+        on_frame: called after each processed frame with ``(frames processed, frames in the flight)``, once the
+            frame's record line is written (a tuner scores the flight so far at checkpoints); an exception it
+            raises ends the flight (shut down as at the end of the scenario) and propagates to the caller.
     """
 
     personality: str = "ardupilot"
@@ -82,6 +85,7 @@ class FlightOptions:
     video_path: Optional[Path] = None
     progress: bool = False
     loop: LoopConfig = field(default_factory=LoopConfig)
+    on_frame: Optional[Callable[[int, int], None]] = None
 
 
 @dataclass
@@ -208,7 +212,7 @@ def fly(scenario: Scenario, tracker: Tracker, tracker_name: str, control: Contro
                                                                  link_timeout_s=3.0))
         except LinkError as exc:
             raise UserError(f"cannot connect to the vehicle at {url}: {exc}") from None
-        _take_off(link, mock, scenario)
+        take_off(link, mock, scenario)
         return _fly_loop(scenario, camera, placement, tracker, tracker_name, control, options, link, mock)
     finally:
         if link is not None:
@@ -217,7 +221,7 @@ def fly(scenario: Scenario, tracker: Tracker, tracker_name: str, control: Contro
             mock.stop()
 
 
-def _take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scenario) -> None:
+def take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scenario) -> None:
     """Simulation only: follow mode, arm, take off to the scenario height, point the gimbal."""
     sim = link.simulation
     height = scenario.vehicle.height_m
@@ -330,6 +334,8 @@ def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement
             distances.append(dist)
             speeds.append(speed)
             in_frame.append(tgt.visible_fraction > 0)
+            if options.on_frame is not None:
+                options.on_frame(len(states), n_frames)
             now = time.monotonic()
             if options.progress and now - last_progress > 1.0:
                 last_progress = now

@@ -8,6 +8,7 @@ travel as their recipe and are re-rendered by the task). Ray is optional: ``pip 
 """
 from __future__ import annotations
 
+import contextlib
 from typing import TYPE_CHECKING, Any, Iterator
 
 from app.errors import UserError
@@ -51,15 +52,7 @@ def run_on_ray(address: str, sequences: list[Sequence], config: "BenchmarkConfig
     """
     from sim_replay.datasets.errors import DatasetError
 
-    ray = require_ray()
-    started = not ray.is_initialized()
-    if started:
-        kwargs: dict[str, Any] = {"include_dashboard": False} if address == "local" else {}
-        try:
-            ray.init(address=address, log_to_driver=False, **kwargs)
-        except (ConnectionError, ValueError, RuntimeError) as exc:
-            raise UserError(f"--ray-address {address}: cannot connect to a Ray cluster: {exc}") from None
-    try:
+    with ray_session(address) as ray:
         remote = ray.remote(num_cpus=1)(_task)
         pending = [remote.remote(seq, config) for seq in sequences]
         try:
@@ -73,6 +66,25 @@ def run_on_ray(address: str, sequences: list[Sequence], config: "BenchmarkConfig
             for ref in pending:
                 ray.cancel(ref, force=True)
             raise
+
+
+@contextlib.contextmanager
+def ray_session(address: str) -> Iterator[Any]:
+    """The ``ray`` module, connected to the cluster at ``address`` for the ``with`` block.
+
+    ``address`` is passed to ``ray.init``: ``auto``, ``HOST:6379``, ``ray://HOST:10001`` or ``local`` (a new
+    Ray instance on this machine, without dashboard). A session this function starts is shut down at the end;
+    one already running in the process is kept. A cluster that cannot be reached is a :class:`UserError`."""
+    ray = require_ray()
+    started = not ray.is_initialized()
+    if started:
+        kwargs: dict[str, Any] = {"include_dashboard": False} if address == "local" else {}
+        try:
+            ray.init(address=address, log_to_driver=False, **kwargs)
+        except (ConnectionError, ValueError, RuntimeError) as exc:
+            raise UserError(f"--ray-address {address}: cannot connect to a Ray cluster: {exc}") from None
+    try:
+        yield ray
     finally:
         if started:
             ray.shutdown()

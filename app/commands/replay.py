@@ -16,8 +16,10 @@ import logging
 import sys
 import time
 from pathlib import Path
-from typing import Optional
 
+from app.commands.control_options import load_control_config, simulation_base_config
+from app.commands.backend_option import add_backend_options
+from app.commands.tracker_options import add_tracker_arguments, make_tracker
 from app.errors import UserError
 
 # The command line is the composition root: only here may `app` reach into `sim_replay` (lazily, inside
@@ -35,9 +37,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--connect", metavar="URL",
                    help="fly a running SITL or mock at this pymavlink URL instead of starting the mock "
                         "(simulation only: replay sets the follow mode, arms and takes off that vehicle)")
-    p.add_argument("--tracker", choices=("sglatrack", "mil", "kcf", "csrt"),
-                   help="tracker (default: sglatrack with --checkpoint, else the best one needing no weights)")
-    p.add_argument("--checkpoint", metavar="CKPT", help="SGLATrack checkpoint")
+    add_tracker_arguments(p)
+    add_backend_options(p)
     p.add_argument("--config", metavar="FILE", help="control configuration (TOML/YAML, see `sglafollow config`)")
     p.add_argument("--out", metavar="DIR", help="output folder (default results/replay/<scenario>)")
     p.add_argument("--seed", type=int, help="seed for textures, sprites and noise (default: the scenario's)")
@@ -47,18 +48,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--record", metavar="FILE", help="re-run this flight record offline instead of flying")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=run)
-
-
-def _control_config(path: Optional[str]):
-    from control.config_io import load_config
-    from control.errors import ConfigError
-
-    if path is None:
-        return None
-    try:
-        return load_config(path)
-    except ConfigError as exc:
-        raise UserError(str(exc)) from None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -82,37 +71,13 @@ def run(args: argparse.Namespace) -> int:
     return _fly(args, scenario)
 
 
-def _make_tracker(args: argparse.Namespace):
-    from tracker.classical import available_classical_trackers
-    from tracker.factory import create_tracker
-
-    from tracker.weights import project_weights
-
-    name = args.tracker or ("sglatrack" if args.checkpoint else None)
-    note = ""
-    checkpoint = args.checkpoint
-    if name in (None, "sglatrack") and checkpoint is None and project_weights() is not None:
-        name, checkpoint = "sglatrack", str(project_weights())
-        note = "tracker: SGLATrack-DeiT* with the project's weights (trained on synthetic aerial scenes)"
-    if name is None:
-        have = available_classical_trackers()
-        name = next(n for n in ("csrt", "kcf", "mil") if n in have)
-        note = (f"tracker: {name.upper()} (classical), because no SGLATrack checkpoint was given; "
-                "pass --checkpoint CKPT to fly the SGLATrack core")
-    return create_tracker(name, checkpoint=checkpoint), name, note
-
-
 def _fly(args: argparse.Namespace, scenario) -> int:
-    from control.config import ControlConfig
     from sim_replay.closed_loop import FlightOptions, control_for_scenario, fly
     from sim_replay.report import write_report
 
-    base = _control_config(args.config) or ControlConfig()
-    if args.config is None:
-        # Replay's defaults: a gimbal and a height are known, so estimate distance from the ground plane.
-        base = dataclasses.replace(base, follow=dataclasses.replace(base.follow, distance_source="ground_plane"))
-    control = control_for_scenario(base, scenario)
-    tracker, tracker_name, note = _make_tracker(args)
+    # Replay's defaults: a gimbal and a height are known, so the distance is estimated from the ground plane.
+    control = control_for_scenario(simulation_base_config(args.config), scenario)
+    tracker, tracker_name, note = make_tracker(args)
     out = Path(args.out or Path("results") / "replay" / scenario.name)
     out.mkdir(parents=True, exist_ok=True)
     record = out / "record.jsonl"
@@ -172,7 +137,7 @@ def _rerun(args: argparse.Namespace) -> int:
     from app.record_replay import recorded_control_config, rerun, write_rerun_record
 
     record = read_record(args.record)
-    control = _control_config(args.config) or recorded_control_config(record)
+    control = load_control_config(args.config) or recorded_control_config(record)
     result = rerun(record, control)
     out = Path(args.out or Path(args.record).with_name("rerun"))
     path = write_rerun_record(record, result, out / "record.jsonl", control)
