@@ -30,13 +30,13 @@ class FilterConfig:
     """Kalman filter over the target box in image pixels (state: centre, size and their rates)."""
 
     center_accel_std_px_s2: float = param(
-        120.0, "px/s^2", "Process noise: std of the box centre's white acceleration.", gt=0.0
+        230.0, "px/s^2", "Process noise: std of the box centre's white acceleration.", gt=0.0
     )
     size_accel_std_px_s2: float = param(
-        30.0, "px/s^2", "Process noise: std of the box width/height white acceleration.", gt=0.0
+        7.6, "px/s^2", "Process noise: std of the box width/height white acceleration.", gt=0.0
     )
     measurement_std_px: float = param(
-        4.0, "px", "Measurement noise std of a box coordinate at tracker score 1 (grows as 1/score).", gt=0.0
+        14.0, "px", "Measurement noise std of a box coordinate at tracker score 1 (grows as 1/score).", gt=0.0
     )
     score_floor: float = param(
         0.1, "-", "Lowest score used when scaling measurement noise (noise std <= measurement_std_px / score_floor).",
@@ -86,12 +86,12 @@ class YawConfig(_AngularLoopRadians):
 
     enabled: bool = param(True, "-", "Command a yaw rate (false: yaw rate stays 0).")
     pid: PidGains = section(
-        lambda: PidGains(kp=1.2, ki=0.0, kd=0.08, derivative_filter_tau_s=0.15),
+        lambda: PidGains(kp=2.1, ki=0.0, kd=0.054, derivative_filter_tau_s=0.15),
         "Yaw PID gains (error: horizontal bearing of the target, rad; output: yaw rate, rad/s).",
         err="rad", out="rad/s",
     )
     deadband_deg: float = param(0.5, "deg", "Bearing errors smaller than this are treated as zero.", ge=0.0, le=20.0)
-    max_accel_deg_s2: float = param(120.0, "deg/s^2", "Slew limit of the yaw-rate command.", gt=0.0)
+    max_accel_deg_s2: float = param(360.0, "deg/s^2", "Slew limit of the yaw-rate command.", gt=0.0)
 
 
 @dataclass
@@ -109,12 +109,12 @@ class GimbalConfig(_AngularLoopRadians):
         choices=("rate", "angle"),
     )
     pid: PidGains = section(
-        lambda: PidGains(kp=2.0, ki=0.0, kd=0.05, derivative_filter_tau_s=0.1),
+        lambda: PidGains(kp=5.1, ki=0.0, kd=0.15, derivative_filter_tau_s=0.1),
         "Gimbal PID gains (error: angular error of the target in the image, rad; output: gimbal rate, rad/s).",
         err="rad", out="rad/s",
     )
     deadband_deg: float = param(0.3, "deg", "Angular errors smaller than this are treated as zero.", ge=0.0, le=20.0)
-    max_accel_deg_s2: float = param(360.0, "deg/s^2", "Slew limit of the gimbal rate command.", gt=0.0)
+    max_accel_deg_s2: float = param(480.0, "deg/s^2", "Slew limit of the gimbal rate command.", gt=0.0)
 
 
 @dataclass
@@ -129,7 +129,7 @@ class FollowConfig:
     desired_distance_m: float = param(10.0, "m", "Follow distance to hold (horizontal for ground_plane).", gt=0.5)
     max_speed_m_s: float = param(5.0, "m/s", "Largest forward/lateral speed the follow loop asks for.", gt=0.0)
     forward_pid: PidGains = section(
-        lambda: PidGains(kp=0.5, ki=0.1, kd=0.05, derivative_filter_tau_s=0.3),
+        lambda: PidGains(kp=0.9, ki=0.34, kd=0.28, derivative_filter_tau_s=0.3),
         "Forward PID gains (error: distance minus desired distance, m; output: forward speed, m/s).",
         err="m", out="m/s",
     )
@@ -140,7 +140,7 @@ class FollowConfig:
         err="m", out="m/s",
     )
     deadband_m: float = param(0.3, "m", "Distance/offset errors smaller than this are treated as zero.", ge=0.0)
-    max_accel_m_s2: float = param(1.5, "m/s^2", "Slew limit of the forward/lateral speed command.", gt=0.0)
+    max_accel_m_s2: float = param(2.1, "m/s^2", "Slew limit of the forward/lateral speed command.", gt=0.0)
     min_ground_ray_deg: float = param(
         3.0, "deg", "ground_plane: the camera ray must point at least this far below the horizon.", gt=0.0, lt=90.0
     )
