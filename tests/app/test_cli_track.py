@@ -108,7 +108,7 @@ def test_sglatrack_on_png_directory_equals_official_benchmark_loop(tmp_path, gol
     for src in (str(frames_dir), str(frames_dir / "%04d.png"), str(frames_dir / "*.png")):
         out = tmp_path / "res.txt"
         assert main(["track", "--checkpoint", str(golden_checkpoint), "--input", src, "--init-box", init,
-                     "--output", str(out), "--quiet"]) == 0
+                     "--backend", "eager", "--output", str(out), "--quiet"]) == 0
         np.testing.assert_allclose(_read_boxes(out), d["closed_boxes"], rtol=0, atol=1e-3)
 
 

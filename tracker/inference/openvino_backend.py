@@ -60,8 +60,8 @@ class OpenVINOBackend(SplitGraphBackend):
         z, x = example_inputs(stem)
         with torch.no_grad():
             tokens = stem(z, x)
-            self._stem = core.compile_model(_converted(core, stem, (z, x)), "CPU", config).create_infer_request()
-            self._tails = {key: core.compile_model(_converted(core, tail, (tokens,)), "CPU", config).create_infer_request()
+            self._stem = core.compile_model(converted_model(core, stem, (z, x)), "CPU", config).create_infer_request()
+            self._tails = {key: core.compile_model(converted_model(core, tail, (tokens,)), "CPU", config).create_infer_request()
                            for key, tail in tails.items()}
         self._ov = ov
         self._z: np.ndarray | None = None
@@ -86,7 +86,7 @@ class OpenVINOBackend(SplitGraphBackend):
 
 
 
-def _converted(core, module: torch.nn.Module, inputs: tuple[torch.Tensor, ...]):
+def converted_model(core, module: torch.nn.Module, inputs: tuple[torch.Tensor, ...]):
     """``openvino.convert_model(module)``, through the on-disk graph cache (about 1 s saved per graph)."""
     import openvino as ov
 
