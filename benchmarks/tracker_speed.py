@@ -149,9 +149,7 @@ def _compiled_row(net, mode, frames, init_box, warmup) -> Row:
     with torch.inference_mode():
         for f in frames[1:4]:  # compiles the stem and the tails the selection picks
             tracker.track(f)
-    build = time.perf_counter() - t0
-    row = _row(tracker, "torch.compile bf16", mode, frames, init_box, warmup, build)
-    return row
+    return _row(tracker, "torch.compile bf16", mode, frames, init_box, warmup, time.perf_counter() - t0)
 
 
 # --------------------------------------------------------------------------------------------- profile
@@ -175,8 +173,8 @@ def openvino_profile(net, frames, init_box, runs: int = 100) -> dict[str, dict[s
     core = ov.Core()
     config = {"INFERENCE_PRECISION_HINT": "bf16" if cpu_has_bf16() else "f32", "PERFORMANCE_HINT": "LATENCY",
               "INFERENCE_NUM_THREADS": torch.get_num_threads(), "PERF_COUNT": True}
-    zt = template_tokens(net, torch.from_numpy(sample_target(frames[0], init_box, net.cfg.template_factor,
-                                                             net.cfg.template_size_px).image)[None]).numpy()
+    zt = template_tokens(net, sample_target(frames[0], init_box, net.cfg.template_factor,
+                                            net.cfg.template_size_px).image).numpy()
     out = {}
     for name, module, inputs in (("stem", stem, (z, x)), (f"tail (block {k})", tails[k], (tokens,))):
         req = core.compile_model(converted_model(core, module, inputs), "CPU", config).create_infer_request()
@@ -233,14 +231,16 @@ def loop_latency(tracker, frames, init_box, fps: float, seconds: float) -> tuple
             loop.select_target(first, init_box)
             frame = source.read(timeout_s=2.0)
             n = 0
+            t_last = 0.0
             while frame is not None:
+                t_last = frame.timestamp_s
                 step = loop.process(frame)
                 n += 1
                 if n > 10:  # skip the start (engagement, first setpoints)
                     for k, v in step.latency_ms.items():
                         stats.setdefault(k, []).append(v)
                 frame = source.read(timeout_s=2.0)
-            loop.shutdown(frame.timestamp_s if frame is not None else 0.0, "benchmark done")
+            loop.shutdown(t_last, "benchmark done")
             dropped = source.dropped
             source.close()
             sent = loop.setpoints_sent

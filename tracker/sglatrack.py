@@ -94,7 +94,7 @@ class SGLATrackTracker(Tracker):
         c = self.config
         self.backend = create_backend(c.backend, network, BackendOptions(
             mode=c.mode, saturation_threshold=c.saturation_threshold, fixed_block=c.fixed_block,
-            use_hann_window=c.use_hann_window, device=str(self.device), fused_attn=c.fused_attn, threads=c.threads),
+            use_hann_window=c.use_hann_window, fused_attn=c.fused_attn, threads=c.threads),
             self.device)
         vc = network.cfg
         self._vc = vc

@@ -27,7 +27,6 @@ class BackendOptions:
         saturation_threshold: ``adaptive`` mode's cosine threshold (0..1).
         fixed_block: ``fixed`` mode's later block (6..11).
         use_hann_window: multiply the score map by the cosine window before the peak is taken.
-        device: torch device name for the torch backends (``cpu``, ``cuda``, ``cuda:N``).
         fused_attn: the eager backend's attention path (fused SDPA or the official explicit softmax).
         threads: CPU threads of the exported-graph runtimes (``None``: torch's current thread count).
     """
@@ -36,7 +35,6 @@ class BackendOptions:
     saturation_threshold: float = 0.92
     fixed_block: int = 6
     use_hann_window: bool = True
-    device: str = "cpu"
     fused_attn: bool = False
     threads: Optional[int] = None
 

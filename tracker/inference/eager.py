@@ -14,7 +14,7 @@ from tracker.preprocessing import Normalizer, hann_window
 
 
 class EagerBackend(InferenceBackend):
-    """Eager torch float32 on ``options.device`` (the reference every other backend is checked against)."""
+    """Eager torch float32 on ``device`` (the reference every other backend is checked against)."""
 
     name = "eager"
     precision = "fp32"

@@ -24,13 +24,14 @@ from __future__ import annotations
 
 import copy
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 from tracker.models.head import CenterHead
 from tracker.models.sglatrack import SGLATrack
-from tracker.preprocessing import IMAGENET_MEAN, IMAGENET_STD, hann_window
+from tracker.preprocessing import IMAGENET_MEAN, IMAGENET_STD, Normalizer, hann_window
 
 
 def _folded_patch_embed(network: SGLATrack) -> tuple[torch.Tensor, torch.Tensor]:
@@ -47,15 +48,11 @@ def _folded_patch_embed(network: SGLATrack) -> tuple[torch.Tensor, torch.Tensor]
 
 
 @torch.no_grad()
-def template_tokens(network: SGLATrack, template_crop_u8: torch.Tensor) -> torch.Tensor:
-    """Template tokens (1, 64, C) float32: patch embedding + ``pos_embed_z`` of a (1, 128, 128, 3) uint8 crop,
-    with the official normalisation (computed once per target, at ``initialize``)."""
+def template_tokens(network: SGLATrack, template_crop_u8: np.ndarray) -> torch.Tensor:
+    """Template tokens (1, 64, C) float32 on the CPU: patch embedding + ``pos_embed_z`` of a (128, 128, 3)
+    uint8 crop with the official normalisation (computed once per target, at ``initialize``)."""
     bb = network.backbone
-    x = template_crop_u8.permute(0, 3, 1, 2).float()
-    mean = torch.tensor(IMAGENET_MEAN, device=x.device).view(1, 3, 1, 1)
-    std = torch.tensor(IMAGENET_STD, device=x.device).view(1, 3, 1, 1)
-    x = ((x / 255.0) - mean) / std
-    return bb.patch_embed(x) + bb.pos_embed_z
+    return bb.patch_embed(Normalizer()(template_crop_u8)) + bb.pos_embed_z
 
 
 class StemGraph(nn.Module):
@@ -80,8 +77,8 @@ class StemGraph(nn.Module):
     def forward(self, z_tokens: torch.Tensor, search_u8: torch.Tensor) -> torch.Tensor:
         """``z_tokens`` (1, 64, C), ``search_u8`` (1, 256, 256, 3) uint8 -> tokens (1, 320, C) after block l*-1."""
         x = search_u8.permute(0, 3, 1, 2).to(z_tokens.dtype)
-        x = F.conv2d(x, self.embed_weight.to(x.dtype), self.embed_bias.to(x.dtype), stride=self.patch)
-        x = x.flatten(2).transpose(1, 2) + self.pos_embed_x.to(x.dtype)
+        x = F.conv2d(x, self.embed_weight, self.embed_bias, stride=self.patch)
+        x = x.flatten(2).transpose(1, 2) + self.pos_embed_x
         x = torch.cat([z_tokens, x], dim=1)
         for blk in self.blocks:
             x = blk(x)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 import os
+from functools import lru_cache
 
 import numpy as np
 import torch
@@ -30,6 +31,7 @@ def openvino_available() -> bool:
     return True
 
 
+@lru_cache(maxsize=1)
 def openvino_cpu_has_bf16() -> bool:
     """Whether OpenVINO's CPU plugin reports bfloat16 support on this machine."""
     import openvino as ov

@@ -63,8 +63,7 @@ class SplitGraphBackend(InferenceBackend):
 
     # ----------------------------------------------------------------- interface
     def set_template(self, template_crop_u8: np.ndarray) -> None:
-        z = template_tokens(self._network, torch.from_numpy(np.ascontiguousarray(template_crop_u8))[None])
-        self._load_template(np.ascontiguousarray(z.numpy(), dtype=np.float32))
+        self._load_template(np.ascontiguousarray(template_tokens(self._network, template_crop_u8).numpy()))
 
     def run(self, search_crop_u8: np.ndarray) -> BackendOutput:
         v = self._run_stem(search_crop_u8[None])
