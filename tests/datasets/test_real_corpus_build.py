@@ -81,7 +81,7 @@ def mirrors(tmp_path: Path) -> dict[str, object]:
     # a DOTA-style image set: header lines, then oriented boxes
     dota = {"example/images/P1.png": cv2.imencode(".png", np.zeros((50, 100, 3), np.uint8))[1].tobytes(),
             "example/labelTxt/P1.txt": b"imagesource:GoogleEarth\ngsd:0.3\n10 10 30 10 30 20 10 20 ship 0\n"
-                                       b"50 5 60 5 60 45 50 45 plane 1\n"}
+                                       b"50 5 60 5 60 45 50 45 plane 1\n1 5 1 5 1 9 1 9 ship 2\n"}
     commits = {"a/uav": _snapshot(m, "a/uav", uav), "b/tlp": _snapshot(m, "b/tlp", tlp),
                "c/vot": _snapshot(m, "c/vot", vot), "d/val": _snapshot(m, "d/val", val),
                "e/dota": _snapshot(m, "e/dota", dota)}
@@ -225,6 +225,8 @@ def test_builds_normalised_layout_readable_by_the_otb_reader(tmp_path, mirrors):
     t = corpus["totals"]
     assert t["train"]["sequences"] == 3 and t["train"]["frames"] == 12 and t["train"]["boxes"] == 11
     assert t["train"]["images"] == 1 and t["train"]["image_boxes"] == 2
+    dota = json.loads((out / "images" / "train" / "dota-ex" / "source.json").read_text())
+    assert dota["boxes"] == 2 and dota["dropped_boxes"] == 1  # the zero-width box is left out
     assert t["val"]["sequences"] == 1 and t["val"]["repositories"] == ["d/val"]
     on_disk = json.loads((out / "corpus.json").read_text())
     assert on_disk["totals"] == t
@@ -247,6 +249,16 @@ def test_frame_count_mismatch_names_source_and_path_and_keeps_the_old_corpus(tmp
     assert "source uav (a/uav@" in r.stderr and "data_seq/group9" in r.stderr and "manifest says 6" in r.stderr
     assert (out / "train" / "uav-group9_2" / "groundtruth_rect.txt").is_file()  # the previous build survives
     assert not (tmp_path / "corpus.partial").exists()
+
+
+def test_list_names_every_repository_and_what_is_not_fetched(tmp_path, mirrors):
+    m = _manifest(tmp_path, mirrors["commits"])
+    r = _run_cli("--manifest", str(m), "--mirrors", str(mirrors["dir"]), "--list")
+    assert r.returncode == 0
+    lines = r.stdout.splitlines()
+    assert f"a/uav {mirrors['commits']['a/uav']} train" in lines and len(lines) == 5
+    r = _run_cli("--manifest", str(m), "--mirrors", str(tmp_path / "empty"), "--list")
+    assert all(line.endswith("(not fetched)") for line in r.stdout.splitlines())
 
 
 def test_box_count_mismatch_names_the_annotation_file(tmp_path, mirrors):

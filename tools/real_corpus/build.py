@@ -20,7 +20,7 @@ Any mismatch (a missing snapshot or commit, a missing or absent file, a frame or
 the manifest, a malformed box line, a frame shared by the train and val splits) stops the build with one line
 naming the source, the repository and the path, and exit status 2.
 
-Usage: ``python tools/real_corpus/build.py [--mirrors DIR] [--out DIR] [--manifest FILE]``
+Usage: ``python tools/real_corpus/build.py [--mirrors DIR] [--out DIR] [--manifest FILE] [--list]``
 """
 from __future__ import annotations
 
@@ -411,7 +411,8 @@ def build_imageset(snap: Snapshot, src: SourceSpec, spec: ImageSetSpec, out: Pat
     """Write ``<out>/images/<split>/<name>/`` (images, YOLO labels, classes.txt) after checking its counts.
 
     Images whose content is absent from the snapshot (4 MiB or more) or that have no label file are left out;
-    ``count`` in the manifest is the number kept."""
+    ``count`` in the manifest is the number kept. Boxes are clipped to the image; those left with zero width or
+    height (DOTA crops cut objects at their border) are dropped; ``boxes`` in the manifest is the number kept."""
     where = f"{src.where} imageset {spec.name}"
     labels = {e.name.rsplit(".", 1)[0]: e for e in snap.listdir(spec.labels) if e.name.endswith(".txt")}
     images = sorted((e for e in snap.listdir(spec.images) if e.name.lower().endswith(IMAGE_SUFFIXES)
@@ -422,10 +423,8 @@ def build_imageset(snap: Snapshot, src: SourceSpec, spec: ImageSetSpec, out: Pat
     parsed = {e.name: parse_dota(snap.text(labels[e.name.rsplit('.', 1)[0]].path), where,
                                  labels[e.name.rsplit('.', 1)[0]].path) for e in images}
     classes = sorted({b[0] for boxes in parsed.values() for b in boxes})
-    total = sum(len(b) for b in parsed.values())
-    if total != spec.boxes:
-        raise CorpusError(f"{where}: label files in {spec.labels} hold {total} boxes, the manifest says {spec.boxes}")
     set_dir = out / "images" / src.split / spec.name
+    kept = dropped = 0
     for entry, data in zip(images, snap.read(images)):
         img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
         if img is None:
@@ -435,16 +434,22 @@ def build_imageset(snap: Snapshot, src: SourceSpec, spec: ImageSetSpec, out: Pat
         lines = []
         for cls, x0, y0, x1, y1 in parsed[entry.name]:
             x0, y0, x1, y1 = max(x0, 0.0), max(y0, 0.0), min(x1, w - 1.0), min(y1, h - 1.0)
-            if x1 <= x0 or y1 <= y0:
-                raise CorpusError(f"{where}: a {cls} box of {entry.path} lies outside the {w}x{h} image")
+            if x1 <= x0 or y1 <= y0:  # zero width or height (DOTA crops cut objects at the border) or outside
+                dropped += 1
+                continue
+            kept += 1
             lines.append(f"{classes.index(cls)} {(x0 + x1) / 2 / w:.6f} {(y0 + y1) / 2 / h:.6f} "
                          f"{(x1 - x0) / w:.6f} {(y1 - y0) / h:.6f}\n")
         _write(set_dir / "labels" / (entry.name.rsplit(".", 1)[0] + ".txt"), "".join(lines).encode())
+    if kept != spec.boxes:
+        raise CorpusError(f"{where}: label files in {spec.labels} hold {kept} usable boxes ({dropped} of zero size "
+                          f"left out), the manifest says {spec.boxes}")
     (set_dir / "classes.txt").write_text("".join(c + "\n" for c in classes))
     record = {"name": spec.name, "split": src.split, "kind": "images", "dataset": spec.dataset,
               "target": spec.target, "source": src.id, "repository": src.repository, "commit": src.commit,
               "images_dir": spec.images, "labels_dir": spec.labels, "format": spec.format, "images": len(images),
-              "boxes": total, "classes": classes, "licence": src.licence, "data_terms": src.data_terms}
+              "boxes": kept, "dropped_boxes": dropped, "classes": classes, "licence": src.licence,
+              "data_terms": src.data_terms}
     (set_dir / "source.json").write_text(json.dumps(record, indent=2) + "\n")
     return Built(record, {e.blob for e in images})
 
@@ -508,8 +513,17 @@ def main(argv: Optional[list[str]] = None) -> int:
                         help=f"folder holding the fetched snapshots <owner>+<name>/repo (default {DEFAULT_MIRRORS})")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"corpus folder (default {DEFAULT_OUT})")
     parser.add_argument("--manifest", type=Path, default=DEFAULT_MANIFEST, help="manifest (default: beside this file)")
+    parser.add_argument("--list", action="store_true",
+                        help="print the repositories to fetch (owner/name, commit, split) and exit; also says which "
+                             "are missing from --mirrors")
     args = parser.parse_args(argv)
     try:
+        if args.list:
+            for src in load_manifest(args.manifest):
+                base = args.mirrors / src.repository.replace("/", "+") / "repo"
+                state = "" if (base / "HEAD").is_file() or (base / ".git" / "HEAD").is_file() else "  (not fetched)"
+                print(f"{src.repository} {src.commit} {src.split}{state}")
+            return 0
         corpus = build(args.manifest, args.mirrors, args.out)
     except CorpusError as exc:
         print(f"build.py: error: {exc}", file=sys.stderr)
