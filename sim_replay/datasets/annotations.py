@@ -34,19 +34,32 @@ def _text_lines(path: Path, sequence: Optional[str]) -> list[str]:
     return lines
 
 
+def parse_box_line(line: str) -> tuple[Optional[list[float]], str]:
+    """``([x, y, w, h], "")`` for a line of four numbers (NaN/inf accepted as numbers), else ``(None, reason)``
+    with the reason in words (wrong count or not a number, quoting the line)."""
+    parts = _split(line)
+    if len(parts) != 4:
+        return None, f"expected 4 values x,y,w,h, got {len(parts)} ({line.strip()!r})"
+    try:
+        return [float(p) for p in parts], ""
+    except ValueError:
+        return None, f"not a number in {line.strip()!r}"
+
+
+def read_box_lines(path: Path, sequence: Optional[str] = None) -> list[str]:
+    """The text lines of a box file, trailing blank lines dropped (a ``DatasetError`` naming the file when it is
+    missing, unreadable or not UTF-8)."""
+    return _text_lines(path, sequence)
+
+
 def read_box_file(path: Path, sequence: Optional[str] = None) -> np.ndarray:
     """Read an ``x,y,w,h`` per-line box file into an (N, 4) float64 array (NaN kept as NaN)."""
     rows: list[list[float]] = []
     for lineno, line in enumerate(_text_lines(path, sequence), start=1):
-        parts = _split(line)
-        if len(parts) != 4:
-            raise DatasetError(f"sequence {sequence}: {path} line {lineno}: expected 4 values x,y,w,h, got "
-                               f"{len(parts)} ({line.strip()!r})", sequence)
-        try:
-            rows.append([float(p) for p in parts])
-        except ValueError:
-            raise DatasetError(f"sequence {sequence}: {path} line {lineno}: not a number in {line.strip()!r}",
-                               sequence) from None
+        values, reason = parse_box_line(line)
+        if values is None:
+            raise DatasetError(f"sequence {sequence}: {path} line {lineno}: {reason}", sequence)
+        rows.append(values)
     if not rows:
         raise DatasetError(f"sequence {sequence}: annotation file {path} is empty", sequence)
     return np.array(rows, dtype=np.float64)

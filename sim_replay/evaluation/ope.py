@@ -5,8 +5,14 @@ MATLAB toolkit (``calcSeqErrRobust`` + ``perfPlot``) and pytracking's ``analysis
 
 * **First frame**: the prediction of frame 0 is replaced by the ground truth (the tracker was initialised
   with it) and the frame **is counted** (IoU 1, centre error 0).
-* **Broken predictions** (NaN/inf or non-positive width/height) on later frames are replaced by the previous
-  frame's prediction (the OTB toolkit's repair).
+* **Failed predictions**: a later frame whose predicted box is NaN/inf or has a width or height <= 0 (a
+  result file's missing or unreadable line arrives here as NaN, see :mod:`sim_replay.evaluation.results_io`)
+  is a failure: IoU 0 (no success at any threshold, 0 included, since success needs IoU > t) and an infinite
+  centre error (no precision success at any threshold). The toolkits differ here and neither rule is safe to
+  copy: the OTB/UAV123 MATLAB toolkit replaces such a box by the previous one, so an all-NaN result scores as
+  a box frozen at the initialisation box (nearly the ground truth's score on a slow target); pytracking
+  refuses a result with any NaN or negative size, repeats the previous box for a zero size and fills missing
+  final rows with zero boxes (failures).
 * **IoU**: the toolkits compute the intersection with the ``+1``-pixel convention
   (``min(x1+w1-1, x2+w2-1) - max(x1, x2) + 1``) but the areas as ``w*h``; the ``-1`` and ``+1`` cancel, so it
   equals the continuous IoU ``inter / (w1*h1 + w2*h2 - inter)`` used here
@@ -74,6 +80,8 @@ class Scores:
         mean_iou: mean IoU over the valid frames (average overlap).
         num_sequences: sequences averaged (1 for a single sequence).
         num_frames: frames in the sequence(s); num_valid_frames: of which with valid ground truth.
+        num_failed_predictions: frames with valid ground truth (after frame 0) whose prediction is no valid box
+            (NaN/inf, missing, non-positive size), scored as failures.
     """
 
     success_curve: np.ndarray
@@ -83,6 +91,7 @@ class Scores:
     num_sequences: int
     num_frames: int
     num_valid_frames: int
+    num_failed_predictions: int = 0
 
     @property
     def auc(self) -> float:
@@ -109,19 +118,17 @@ class Scores:
         return {"auc": self.auc, "precision_20px": self.precision_20px, "norm_precision": self.norm_precision,
                 "norm_precision_auc": self.norm_precision_auc, "mean_iou": self.mean_iou,
                 "num_sequences": self.num_sequences, "num_frames": self.num_frames,
-                "num_valid_frames": self.num_valid_frames}
+                "num_valid_frames": self.num_valid_frames, "num_failed_predictions": self.num_failed_predictions}
 
 
-def repair_predictions(pred: np.ndarray, gt_first: np.ndarray) -> np.ndarray:
-    """Copy of ``pred`` with frame 0 set to the ground truth and each broken later box (NaN/inf, w or h <= 0)
-    replaced by the previous (already repaired) box."""
-    out = np.array(pred, dtype=np.float64).reshape(-1, 4)
-    out[0] = gt_first
+def failed_predictions(pred: np.ndarray) -> np.ndarray:
+    """(N,) bool: True where a predicted ``x, y, w, h`` box is no valid box (a NaN/inf value, or a width or height
+    <= 0). Frame 0 is never failed: its prediction is replaced by the ground truth."""
+    boxes = np.asarray(pred, dtype=np.float64).reshape(-1, 4)
     with np.errstate(invalid="ignore"):
-        broken = ~np.isfinite(out).all(axis=1) | ~(out[:, 2] > 0) | ~(out[:, 3] > 0)
-    for i in np.flatnonzero(broken[1:]) + 1:
-        out[i] = out[i - 1]
-    return out
+        failed = ~np.isfinite(boxes).all(axis=1) | ~(boxes[:, 2] > 0) | ~(boxes[:, 3] > 0)
+    failed[:1] = False
+    return failed
 
 
 def evaluate_sequence(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray,
@@ -138,13 +145,20 @@ def evaluate_sequence(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray,
     if not valid[0]:
         raise ValueError("the first frame's ground truth must be valid (it is the initialisation box)")
     policy = InvalidGTPolicy(policy)
-    pred = repair_predictions(pred, gt[0])
+    failed = failed_predictions(pred)[valid]
+    pred = pred.copy()
+    pred[0] = gt[0]
     p, g = pred[valid], gt[valid]
-    iou = iou_xywh(p, g)
-    delta = (p[:, :2] + p[:, 2:] / 2.0) - (g[:, :2] + g[:, 2:] / 2.0)
-    err = np.hypot(delta[:, 0], delta[:, 1])
-    norm_delta = delta / g[:, 2:]
-    norm_err = np.hypot(norm_delta[:, 0], norm_delta[:, 1])
+    p[failed] = g[failed]          # placeholders, so no NaN arithmetic; their scores are overwritten below
+    with np.errstate(over="ignore", invalid="ignore"):     # huge finite boxes: an infinite area, IoU 0
+        iou = iou_xywh(p, g)
+        delta = (p[:, :2] + p[:, 2:] / 2.0) - (g[:, :2] + g[:, 2:] / 2.0)
+        err = np.hypot(delta[:, 0], delta[:, 1])
+        norm_delta = delta / g[:, 2:]
+        norm_err = np.hypot(norm_delta[:, 0], norm_delta[:, 1])
+    iou[failed | ~np.isfinite(iou)] = 0.0
+    err[failed | np.isnan(err)] = np.inf
+    norm_err[failed | np.isnan(norm_err)] = np.inf
 
     n_all, n_valid = gt.shape[0], int(valid.sum())
     n_invalid = n_all - n_valid
@@ -159,7 +173,8 @@ def evaluate_sequence(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray,
         norm_prec += n_invalid
     else:
         denom = n_all
-    return Scores(success / denom, prec / denom, norm_prec / denom, float(iou.mean()), 1, n_all, n_valid)
+    return Scores(success / denom, prec / denom, norm_prec / denom, float(iou.mean()), 1, n_all, n_valid,
+                  int(failed.sum()))
 
 
 def average_scores(scores: list[Scores]) -> Scores:
@@ -174,4 +189,5 @@ def average_scores(scores: list[Scores]) -> Scores:
         num_sequences=sum(s.num_sequences for s in scores),
         num_frames=sum(s.num_frames for s in scores),
         num_valid_frames=sum(s.num_valid_frames for s in scores),
+        num_failed_predictions=sum(s.num_failed_predictions for s in scores),
     )

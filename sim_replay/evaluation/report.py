@@ -12,7 +12,7 @@ from typing import Optional
 from sim_replay.datasets.sequence import Dataset
 from sim_replay.evaluation.ope import (CENTER_THRESHOLDS_PX, NORM_CENTER_THRESHOLDS, OVERLAP_THRESHOLDS,
                                        InvalidGTPolicy, Scores, average_scores, evaluate_sequence)
-from sim_replay.evaluation.results_io import ResultsError, load_sequence_result
+from sim_replay.evaluation.results_io import ResultsError, SequenceResult, load_sequence_result
 
 #: Default invalid-ground-truth policy per dataset format: what the toolkit behind each published number does
 #: (UAV123 MATLAB toolkit / pytracking 'uav'; pytracking 'lasot'); every other format: ``exclude``.
@@ -30,13 +30,19 @@ def default_policy(dataset_format: str) -> InvalidGTPolicy:
 
 @dataclass
 class TrackerReport:
-    """Scores of one result folder: ``overall``, ``per_sequence[name]``, ``per_attribute[attribute]``."""
+    """Scores of one result folder: ``overall``, ``per_sequence[name]``, ``per_attribute[attribute]``, and how
+    many frames of the result files gave no box (each a failed frame in the scores)."""
 
     name: str
     results_dir: Path
     overall: Scores
     per_sequence: dict[str, Scores]
     per_attribute: dict[str, Scores] = field(default_factory=dict)
+    #: Result-file lines that were not four numbers, and frames past the end of their file (scored sequences).
+    unreadable_lines: int = 0
+    missing_rows: int = 0
+    #: Where the first unreadable line is (file, line, why), or "".
+    first_problem: str = ""
 
 
 @dataclass
@@ -66,6 +72,8 @@ class EvaluationReport:
             "thresholds": {"overlap": OVERLAP_THRESHOLDS.tolist(), "center_px": CENTER_THRESHOLDS_PX.tolist(),
                            "norm_center": NORM_CENTER_THRESHOLDS.tolist()},
             "trackers": [{"name": t.name, "results_dir": str(t.results_dir),
+                          "unreadable_lines": t.unreadable_lines, "missing_rows": t.missing_rows,
+                          "first_problem": t.first_problem,
                           "overall": scores(t.overall, True),
                           "per_attribute": {a: scores(s, False) for a, s in t.per_attribute.items()},
                           "per_sequence": {n: scores(s, False) for n, s in t.per_sequence.items()}}
@@ -86,7 +94,7 @@ def evaluate_results(dataset: Dataset, results: dict[str, Path], policy: Optiona
         if not Path(folder).is_dir():
             raise ResultsError(f"result folder {folder} (tracker {name}) not found")
     policy = InvalidGTPolicy(policy) if policy is not None else default_policy(dataset.format)
-    predictions: dict[str, dict[str, object]] = {t: {} for t in results}
+    predictions: dict[str, dict[str, SequenceResult]] = {t: {} for t in results}
     missing: dict[str, list[str]] = {}
     for seq in dataset:
         for tracker, folder in results.items():
@@ -102,15 +110,18 @@ def evaluate_results(dataset: Dataset, results: dict[str, Path], policy: Optiona
         raise ResultsError(f"no sequence of the {dataset.format} dataset has results in every folder")
     reports = []
     for tracker, folder in results.items():
-        per_seq = {s.name: evaluate_sequence(predictions[tracker][s.name], s.ground_truth, s.valid, policy)
-                   for s in sequences}
+        read = [predictions[tracker][s.name] for s in sequences]
+        per_seq = {s.name: evaluate_sequence(r.boxes, s.ground_truth, s.valid, policy)
+                   for s, r in zip(sequences, read)}
         per_attr = {}
         for attr in dataset.attribute_names:
             with_attr = [per_seq[s.name] for s in sequences if (s.attributes or {}).get(attr)]
             if with_attr:
                 per_attr[attr] = average_scores(with_attr)
         reports.append(TrackerReport(tracker, Path(folder), average_scores(list(per_seq.values())), per_seq,
-                                     per_attr))
+                                     per_attr, sum(r.unreadable_lines for r in read),
+                                     sum(r.missing_rows for r in read),
+                                     next((r.first_problem for r in read if r.first_problem), "")))
     return EvaluationReport(dataset.format, policy, [s.name for s in sequences], reports, missing)
 
 
@@ -143,6 +154,17 @@ def format_tables(report: EvaluationReport, per_sequence: bool = False) -> str:
         for s in report.sequences:
             lines.append(f"{s:<{sw}}" + "".join(f"{t.per_sequence[s].auc * 100:>{max(len(t.name), 6) + 2}.1f}"
                                                 for t in report.trackers))
+    for t in report.trackers:
+        failed = t.overall.num_failed_predictions
+        if failed:
+            why = []
+            if t.unreadable_lines:
+                why.append(f"{t.unreadable_lines} unreadable line(s), first {t.first_problem}")
+            if t.missing_rows:
+                why.append(f"{t.missing_rows} frame(s) past the end of their result file")
+            lines.append(f"note: {t.name}: {failed} of {t.overall.num_valid_frames} frames with ground truth have no "
+                         "valid box (NaN/inf, non-positive size, unreadable or missing line) and count as failures"
+                         + (f" ({'; '.join(why)})" if why else ""))
     for tracker, seqs in report.missing.items():
         lines.append(f"note: {tracker} has no result for {len(seqs)} sequence(s), left out for all: "
                      + ", ".join(seqs[:10]) + (" ..." if len(seqs) > 10 else ""))

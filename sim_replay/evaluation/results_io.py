@@ -9,6 +9,13 @@ For a sequence ``<name>`` a result folder holds:
 
 Files are written to a temporary name and renamed, box file last, so a ``<name>.txt`` that exists with one
 line per frame marks a finished sequence. When reading, comma, tab or whitespace separators are accepted.
+
+Reading a box file for scoring (:func:`load_sequence_result`) is lenient per frame, strict per file: a line
+that is not four numbers (blank, wrong count, not a number) and the frames past the file's last line have no
+box (a NaN row), which the evaluation counts as a failed frame (:mod:`sim_replay.evaluation.ope`); the
+:class:`SequenceResult` says how many and where the first one is, so the report can name them. A file that is
+missing or cannot be read as UTF-8 text is a :class:`ResultsError`. Lines beyond the sequence's frames are
+ignored (as pytracking does for LaSOT's monkey-17).
 Other trackers' result folders may name files differently; :func:`find_result_file` also looks for
 ``<prefix>_<name>.txt`` (e.g. pytracking's ``uav_bike1.txt``), a case-insensitive match and the GOT-10k
 toolkit's ``<name>/<name>_001.txt``.
@@ -16,13 +23,14 @@ toolkit's ``<name>/<name>_001.txt``.
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
 
 import numpy as np
 
 from app.errors import UserError
-from sim_replay.datasets.annotations import read_box_file
+from sim_replay.datasets.annotations import parse_box_line, read_box_file, read_box_lines
 from sim_replay.datasets.errors import DatasetError
 
 
@@ -87,20 +95,47 @@ def read_values(path: Path) -> np.ndarray:
         raise ResultsError(f"cannot read values from {path}: {exc}") from None
 
 
-def load_sequence_result(folder: Path, name: str, num_frames: int) -> np.ndarray:
-    """(num_frames, 4) predicted boxes of sequence ``name`` from ``folder``.
+@dataclass(frozen=True)
+class SequenceResult:
+    """Predicted boxes of one sequence as read for scoring.
 
-    A file with more lines than frames is cut to ``num_frames`` (as pytracking does for LaSOT's monkey-17);
-    fewer lines is an error (an unfinished run must not be scored).
+    Attributes:
+        path: the box file read.
+        boxes: (num_frames, 4) ``x, y, w, h`` pixels; a NaN row where the file gives no box for the frame.
+        unreadable_lines: lines (within the first num_frames) that are not four numbers.
+        missing_rows: frames after the file's last line.
+        first_problem: where the first unreadable line is and why, or "" when every line is readable.
+    """
+
+    path: Path
+    boxes: np.ndarray
+    unreadable_lines: int = 0
+    missing_rows: int = 0
+    first_problem: str = ""
+
+
+def load_sequence_result(folder: Path, name: str, num_frames: int) -> SequenceResult:
+    """The predicted boxes of sequence ``name`` from ``folder``, one row per frame (see the module doc).
+
+    Raises :class:`ResultsError` naming the file when no result file is found or it cannot be read as text.
     """
     path = find_result_file(folder, name)
     if path is None:
         raise ResultsError(f"no result for sequence {name} in {folder} (expected {folder / (name + '.txt')})")
-    boxes = read_result_boxes(path)
-    if len(boxes) < num_frames:
-        raise ResultsError(f"result file {path} has {len(boxes)} boxes but sequence {name} has {num_frames} "
-                           "frames (unfinished run?)")
-    return boxes[:num_frames]
+    try:
+        lines = read_box_lines(path, name)[:num_frames]
+    except DatasetError as exc:
+        raise ResultsError(str(exc).replace(f"sequence {name}: ", "result file: ", 1)) from None
+    boxes = np.full((num_frames, 4), np.nan)
+    unreadable, first = 0, ""
+    for i, line in enumerate(lines):
+        values, reason = parse_box_line(line)
+        if values is None:
+            unreadable += 1
+            first = first or f"{path} line {i + 1}: {reason}"
+        else:
+            boxes[i] = values
+    return SequenceResult(path, boxes, unreadable, num_frames - len(lines), first)
 
 
 def is_complete(folder: Path, name: str, num_frames: int) -> bool:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sim_replay.evaluation.ope import (CENTER_THRESHOLDS_PX, NORM_CENTER_THRESHOLDS, OVERLAP_THRESHOLDS,
-                                       InvalidGTPolicy, average_scores, evaluate_sequence, repair_predictions)
+                                       InvalidGTPolicy, average_scores, evaluate_sequence, failed_predictions)
 
 NAN = float("nan")
 GT = np.array([[0, 0, 10, 10]] * 5, dtype=float)
@@ -63,11 +63,49 @@ def test_perfect_tracker_and_first_frame_counted():
     assert lost.auc == pytest.approx(0.5 * 20 / 21) and lost.precision_20px == 0.5
 
 
-def test_broken_predictions_repeat_the_previous_box():
-    pred = np.array([[0, 0, 10, 10], [2, 0, 10, 10], [NAN, NAN, NAN, NAN], [1, 1, 0, 5], [4, 0, -3, 10]], float)
-    out = repair_predictions(pred, np.array([1, 1, 10, 10.0]))
-    assert out[0].tolist() == [1, 1, 10, 10]
-    assert out[2].tolist() == out[3].tolist() == out[4].tolist() == [2, 0, 10, 10]
+def test_broken_predictions_are_failures_not_the_previous_box():
+    pred = np.array([[NAN] * 4, [2, 0, 10, 10], [NAN, 1, 2, 3], [1, 1, 0, 5], [4, 0, -3, 10], [0, 0, np.inf, 5]])
+    assert failed_predictions(pred).tolist() == [False, False, True, True, True, True]
+    gt = np.array([[0, 0, 10, 10], [2, 0, 10, 10]] + [[2, 0, 10, 10]] * 4, float)
+    s = evaluate_sequence(pred, gt, np.ones(6, bool))
+    # frames 0 (the init box) and 1 are exact (IoU 1 > t for 20 of 21 thresholds, error 0); 2..5 fail everything.
+    # The OTB repair would have copied frame 1's exact box into frames 2..5 (AUC 20/21).
+    assert s.auc == pytest.approx(2 / 6 * 20 / 21)
+    assert s.success_curve[0] == pytest.approx(2 / 6)     # IoU 0 is no success even at threshold 0
+    assert s.precision_curve[-1] == pytest.approx(2 / 6) and s.norm_precision_curve[-1] == pytest.approx(2 / 6)
+    assert s.mean_iou == pytest.approx(2 / 6) and s.num_failed_predictions == 4
+
+
+def test_all_nan_result_scores_as_a_tracker_lost_after_frame_0():
+    n = 30
+    gt = np.column_stack([np.full(n, 100.0), np.full(n, 80.0), np.full(n, 40.0), np.full(n, 30.0)])
+    gt[:, 0] += np.arange(n) * 0.5      # a slow target: a box frozen at the init box stays near it
+    exact = evaluate_sequence(gt, gt, np.ones(n, bool))
+    nan = evaluate_sequence(np.full((n, 4), NAN), gt, np.ones(n, bool))
+    frozen = evaluate_sequence(np.repeat(gt[:1], n, axis=0), gt, np.ones(n, bool))
+    assert exact.auc == pytest.approx(20 / 21)
+    assert nan.auc == pytest.approx(20 / 21 / n) and nan.precision_20px == pytest.approx(1 / n)
+    assert frozen.auc > 0.5 > nan.auc      # what the OTB repair turned an all-NaN result into
+    assert nan.num_failed_predictions == n - 1
+
+
+def test_failed_predictions_on_invalid_ground_truth_follow_the_policy():
+    """A missing box on a frame without ground truth is not a tracking failure: the GT policy decides."""
+    pred = PRED.copy()
+    pred[3] = NAN
+    for policy in InvalidGTPolicy:
+        a, b = evaluate_sequence(PRED, GT, VALID, policy), evaluate_sequence(pred, GT, VALID, policy)
+        np.testing.assert_array_equal(a.success_curve, b.success_curve)
+        np.testing.assert_array_equal(a.precision_curve, b.precision_curve)
+        assert b.num_failed_predictions == 0
+
+
+def test_huge_finite_boxes_score_without_nan():
+    gt = np.array([[0, 0, 10, 10]] * 3, float)
+    pred = np.array([[0, 0, 10, 10], [0, 0, 1e308, 1e308], [-1e308, -1e308, 1e308, 1e308]])
+    s = evaluate_sequence(pred, gt, np.ones(3, bool))
+    assert np.isfinite(s.success_curve).all() and s.success_curve[0] == pytest.approx(1 / 3)
+    assert s.precision_curve[-1] == pytest.approx(1 / 3) and np.isfinite(s.mean_iou)
 
 
 def test_average_weighs_sequences_equally():

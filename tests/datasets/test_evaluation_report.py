@@ -59,11 +59,60 @@ def test_missing_and_short_results(layouts, tmp_path):
         evaluate_results(ds, {"r": tmp_path / "r"})
     rep = evaluate_results(ds, {"r": tmp_path / "r"}, skip_missing=True)
     assert rep.sequences == ["Basket"] and rep.missing == {"r": ["Car"]}
-    (tmp_path / "r" / "Basket.txt").write_text("1,2,3,4\n")
-    with pytest.raises(ResultsError, match=r"Basket\.txt has 1 boxes but sequence Basket has 6 frames"):
+    (tmp_path / "r" / "Basket.txt").write_text("1,2,3,4\n")     # frames 1..5 missing: failures, not an error
+    short = evaluate_results(ds, {"r": tmp_path / "r"}, skip_missing=True).trackers[0]
+    assert short.overall.auc == pytest.approx(20 / 21 / 6) and short.missing_rows == 5
+    assert "5 frame(s) past the end of their result file" in format_tables(
+        evaluate_results(ds, {"r": tmp_path / "r"}, skip_missing=True))
+    (tmp_path / "r" / "Basket.txt").write_bytes(b"1,2,3,4\n\xff\xfe\n")
+    with pytest.raises(ResultsError, match=r"result file: cannot read annotation file .*Basket\.txt"):
         evaluate_results(ds, {"r": tmp_path / "r"}, skip_missing=True)
     with pytest.raises(ResultsError, match="not found"):
         evaluate_results(ds, {"x": tmp_path / "nope"})
+
+
+def test_nan_missing_and_unreadable_result_boxes_are_failures(layouts, tmp_path, capsys):
+    """Issue 15 defect 5: an all-NaN result scored like the exact ground truth (the previous box was repeated)."""
+    root = layouts.otb_like("otb", {"Basket": 6, "Car": 5})
+    ds = load_dataset("otb", root)
+    _results(tmp_path / "exact", ds)
+    _results(tmp_path / "wrong", ds, shift=40.0)                     # every later box misses the target
+    (tmp_path / "nan").mkdir()
+    for s in ds:
+        (tmp_path / "nan" / f"{s.name}.txt").write_text("NaN,NaN,NaN,NaN\n" * s.num_frames)
+    _results(tmp_path / "partly", ds)
+    basket = (tmp_path / "partly" / "Basket.txt").read_text().splitlines()
+    basket[2], basket[3], basket[4] = "nan,nan,nan,nan", "", "12,abc,14,12"     # NaN, blank, not a number
+    (tmp_path / "partly" / "Basket.txt").write_text("\n".join(basket[:5]) + "\n")   # frame 5: missing row
+    car = (tmp_path / "partly" / "Car.txt").read_text().splitlines()
+    car[1], car[2] = "20,13,0,12", "20,13,14,-1"                     # non-positive sizes
+    (tmp_path / "partly" / "Car.txt").write_text("\n".join(car) + "\n")
+    rep = evaluate_results(ds, {n: tmp_path / n for n in ("exact", "wrong", "nan", "partly")})
+    exact, wrong, nan, partly = (t.overall for t in rep.trackers)
+    assert exact.auc == pytest.approx(20 / 21)
+    # all-NaN = lost right after frame 0 = the 40-px-off boxes: only frame 0 scores
+    only_first = np.mean([20 / 21 / 6, 20 / 21 / 5])
+    assert nan.auc == pytest.approx(only_first) and wrong.auc == pytest.approx(only_first)
+    assert nan.precision_20px == pytest.approx(np.mean([1 / 6, 1 / 5])) and nan.num_failed_predictions == 9
+    # partly: Basket frames 0, 1 exact, 2..5 failed; Car frames 0, 3, 4 exact, 1, 2 failed
+    assert rep.trackers[3].per_sequence["Basket"].auc == pytest.approx(2 / 6 * 20 / 21)
+    assert rep.trackers[3].per_sequence["Car"].auc == pytest.approx(3 / 5 * 20 / 21)
+    assert partly.num_failed_predictions == 6
+    t = rep.trackers[3]
+    assert (t.unreadable_lines, t.missing_rows) == (2, 1)
+    assert t.first_problem.endswith("Basket.txt line 4: expected 4 values x,y,w,h, got 0 ('')")
+    argv = ["evaluate", "--dataset", "otb", "--root", str(root)]
+    for n in ("exact", "nan", "partly"):
+        argv += ["--results", str(tmp_path / n)]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    rows = {ln.split()[0]: ln.split()[1:] for ln in out.splitlines()[2:5]}
+    assert rows["exact"][0] == "95.2" and rows["nan"][0] == f"{only_first * 100:.1f}" == "17.5"
+    assert "note: nan: 9 of 11 frames with ground truth have no valid box" in out
+    assert "note: partly: 6 of 11" in out and "2 unreadable line(s), first " in out and "exact" not in out.split("note")[1]
+    assert main(argv + ["--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["trackers"][2]["missing_rows"] == 1 and data["trackers"][1]["overall"]["num_failed_predictions"] == 9
 
 
 def test_per_attribute_scores_and_default_policy(layouts, tmp_path):
