@@ -311,12 +311,17 @@ class SyntheticCamera:
 
     @staticmethod
     def _truth(mask: np.ndarray, occ: np.ndarray, hull_area: float, hull_in_px: float, st: GroundState) -> ObjectTruth:
-        if hull_area <= 0 or not mask.any():
+        """Truth from the object's coverage ``mask`` (0..255 per pixel; a pixel belongs to the object when more
+        than half covered) and the occluders' ``occ``. No pixel more than half covered (a sub-pixel target far
+        away, or a sliver at the image border) means not visible: no box, visible fraction 0."""
+        if hull_area <= 0:
             return ObjectTruth(None, 0.0, 0.0, 0.0, st)
         obj_px = mask > 127
+        in_frame = min(1.0, hull_in_px / hull_area)
+        if not obj_px.any():
+            return ObjectTruth(None, 0.0, in_frame if mask.any() else 0.0, 0.0, st)
         n_obj = float(obj_px.sum())
         hidden = float((obj_px & (occ > 127)).sum())
-        in_frame = min(1.0, hull_in_px / hull_area)
         visible = max(0.0, min(1.0, (n_obj - hidden) / hull_area))
         ys, xs = np.nonzero(obj_px)
         x0, y0, x1, y1 = xs.min(), ys.min(), xs.max() + 1, ys.max() + 1

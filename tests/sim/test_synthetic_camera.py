@@ -48,6 +48,23 @@ def test_target_out_of_view_has_no_box():
     assert f.target.box_xywh is None and f.target.visible_fraction == 0.0
 
 
+def test_a_sub_pixel_target_far_away_is_not_visible_instead_of_a_crash():
+    """Issue 15 defect 7: a mask only faintly non-zero (no pixel more than half covered) crashed ``_truth``."""
+    cam = SyntheticCamera(scenario_from_dict({**MINIMAL, "targets": [{**MINIMAL["targets"][0], "kind": "person"}]}))
+    pose = CameraPose(0.145, -0.089, 270.86, -2.946, -1.57125)     # a person seen from 271 m straight down
+    obj = cam.objects[0]
+    mask, hull_area, _ = cam._draw_object(np.zeros((360, 640, 3), np.float32), pose, obj, obj.motion.state(0.0))
+    assert 0 < mask.max() <= 127 and hull_area > 0                  # the case that crashed: faint, not empty
+    f = cam.render(0.0, pose)
+    assert f.target.box_xywh is None and f.target.visible_fraction == 0.0 and f.target.in_frame_fraction == 1.0
+    # every nadir view from 80..400 m at sub-pixel offsets renders (some of them are the faint case)
+    rng = np.random.default_rng(3)
+    for _ in range(60):
+        t = cam.render(0.0, CameraPose(rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), rng.uniform(80, 400),
+                                       rng.uniform(-3, 3), -math.pi / 2 + rng.normal(0, 0.002)), effects=False).target
+        assert (t.box_xywh is None) == (t.visible_fraction == 0.0)
+
+
 def test_occluder_hides_the_target():
     data = {**MINIMAL, "occluders": [{"kind": "tree", "center_ne_m": [0, 0], "radius_m": 6.0, "height_m": 8.0}]}
     cam = SyntheticCamera(scenario_from_dict(data))
