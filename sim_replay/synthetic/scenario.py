@@ -9,6 +9,7 @@ naming the file and the key (``targets[0].speeds: ...``).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
@@ -127,51 +128,113 @@ class Scenario:
 
 
 # ----------------------------------------------------------------------------------------------- parsing
+#: Largest distance of any position (waypoint, start, occluder) from home, metres.
+MAX_COORD_M = 10_000.0
+#: Longest scenario, seconds.
+MAX_DURATION_S = 3600.0
+#: Fastest object speed in a speed profile, m/s (216 km/h).
+MAX_OBJECT_SPEED_M_S = 60.0
+#: Largest ground map (pixels, before its mip pyramid): 64 Mpx is about 256 MB of RGB with the pyramid.
+MAX_GROUND_MAP_PX = 64_000_000
+
+
+def _finite(x: object) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
 def _check(s: Scenario, errors: list[str]) -> None:
+    """Append ``key: problem, got value`` for every value out of its range (NaN and inf are never in range)."""
+
     def need(cond: bool, key: str, msg: str) -> None:
         if not cond:
             errors.append(f"{key}: {msg}")
 
-    need(s.duration_s > 0, "duration_s", f"must be > 0, got {s.duration_s}")
+    def within(value: object, key: str, lo: float, hi: float, unit: str, lo_open: bool = False,
+               hi_open: bool = False) -> None:
+        ok = _finite(value) and (value > lo if lo_open else value >= lo) and (value < hi if hi_open else value <= hi)
+        rng = f"{'>' if lo_open else '>='} {lo:g} and {'<' if hi_open else '<='} {hi:g}"
+        need(ok, key, f"must be {rng}{' ' + unit if unit else ''}, got {value!r}")
+
+    def position(row: object, key: str) -> None:
+        need(isinstance(row, list) and len(row) == 2 and all(_finite(v) and abs(v) <= MAX_COORD_M for v in row), key,
+             f"must be [north_m, east_m], finite and within {MAX_COORD_M:g} m of home, got {row!r}")
+
+    within(s.duration_s, "duration_s", 0, MAX_DURATION_S, "s", lo_open=True)
+    within(s.seed, "seed", 0, 2**32, "", hi_open=True)
     c = s.camera
     need(16 <= c.width_px <= 4096 and 16 <= c.height_px <= 4096, "camera", f"image size out of range: {c.width_px}x{c.height_px}")
-    need(5 <= c.hfov_deg <= 150, "camera.hfov_deg", f"must be in [5, 150], got {c.hfov_deg}")
-    need(0 < c.fps <= 120, "camera.fps", f"must be in (0, 120], got {c.fps}")
+    within(c.hfov_deg, "camera.hfov_deg", 5, 150, "deg")
+    within(c.fps, "camera.fps", 0, 120, "Hz", lo_open=True)
     v = s.vehicle
-    need(1 <= v.height_m <= 500, "vehicle.height_m", f"must be in [1, 500], got {v.height_m}")
-    need(-90 <= v.gimbal_pitch_deg <= 0, "vehicle.gimbal_pitch_deg", f"must be in [-90, 0], got {v.gimbal_pitch_deg}")
-    need(v.follow_distance_m > 0.5, "vehicle.follow_distance_m", f"must be > 0.5, got {v.follow_distance_m}")
-    need(0 < v.max_speed_m_s <= 30, "vehicle.max_speed_m_s", f"must be in (0, 30], got {v.max_speed_m_s}")
+    for name in ("start_north_m", "start_east_m"):
+        value = getattr(v, name)
+        if value is not None:
+            within(value, f"vehicle.{name}", -MAX_COORD_M, MAX_COORD_M, "m")
+    within(v.height_m, "vehicle.height_m", 1, 500, "m")
+    if v.yaw_deg is not None:
+        within(v.yaw_deg, "vehicle.yaw_deg", -360, 360, "deg")
+    within(v.gimbal_pitch_deg, "vehicle.gimbal_pitch_deg", -90, 0, "deg")
+    within(v.follow_distance_m, "vehicle.follow_distance_m", 0.5, 1000, "m", lo_open=True)
+    within(v.max_speed_m_s, "vehicle.max_speed_m_s", 0, 30, "m/s", lo_open=True)
+    if v.scripted_hover_after_s is not None:
+        within(v.scripted_hover_after_s, "vehicle.scripted_hover_after_s", 0, MAX_DURATION_S, "s")
     g = s.ground
     for i, t in enumerate(g.textures):
         need(t in TEXTURE_NAMES, f"ground.textures[{i}]", f"unknown texture {t!r} (choose from {', '.join(TEXTURE_NAMES)})")
     need(len(g.textures) > 0, "ground.textures", "needs at least one texture")
-    need(0.02 <= g.meters_per_px <= 1.0, "ground.meters_per_px", f"must be in [0.02, 1], got {g.meters_per_px}")
+    within(g.road_width_m, "ground.road_width_m", 0.5, 50, "m")
+    within(g.meters_per_px, "ground.meters_per_px", 0.02, 1.0, "m/px")
+    within(g.margin_m, "ground.margin_m", 0, 1000, "m")
     e = s.effects
-    need(0 <= e.lighting_amplitude < 0.5, "effects.lighting_amplitude", f"must be in [0, 0.5), got {e.lighting_amplitude}")
-    need(e.lighting_period_s > 0, "effects.lighting_period_s", "must be > 0")
-    need(0 <= e.noise_sigma <= 50, "effects.noise_sigma", f"must be in [0, 50], got {e.noise_sigma}")
-    need(0 <= e.exposure_s <= 0.1, "effects.exposure_s", f"must be in [0, 0.1], got {e.exposure_s}")
+    within(e.lighting_amplitude, "effects.lighting_amplitude", 0, 0.5, "", hi_open=True)
+    within(e.lighting_period_s, "effects.lighting_period_s", 0, MAX_DURATION_S, "s", lo_open=True)
+    within(e.noise_sigma, "effects.noise_sigma", 0, 50, "grey levels")
+    within(e.exposure_s, "effects.exposure_s", 0, 0.1, "s")
     roles = [t.role for t in s.targets]
     need(roles.count("target") == 1, "targets", f"exactly one target with role 'target' is needed, got {roles.count('target')}")
     for i, t in enumerate(s.targets):
         k = f"targets[{i}]"
         need(t.kind in TARGET_KINDS, f"{k}.kind", f"unknown kind {t.kind!r} (choose from {', '.join(TARGET_KINDS)})")
         need(t.role in ("target", "distractor"), f"{k}.role", f"must be 'target' or 'distractor', got {t.role!r}")
-        need(len(t.waypoints) >= 2 and all(len(w) == 2 for w in t.waypoints), f"{k}.waypoints",
-             "needs at least 2 [north_m, east_m] rows")
-        need(len(t.speeds) >= 1 and all(len(r) == 2 and r[1] >= 0 for r in t.speeds), f"{k}.speeds",
-             "needs [time_s, speed_m_s] rows with speed >= 0")
-        need(all(b[0] > a[0] for a, b in zip(t.speeds, t.speeds[1:])), f"{k}.speeds", "times must increase")
-        need(len(t.color_rgb) == 3 and all(0 <= x <= 255 for x in t.color_rgb), f"{k}.color_rgb", "needs 3 values 0..255")
-        need(t.size_m is None or (len(t.size_m) == 3 and all(x > 0 for x in t.size_m)), f"{k}.size_m",
-             "needs [length, width, height] > 0")
+        need(len(t.waypoints) >= 2, f"{k}.waypoints", "needs at least 2 [north_m, east_m] rows")
+        for j, w in enumerate(t.waypoints):
+            position(w, f"{k}.waypoints[{j}]")
+        rows_ok = all(isinstance(w, list) and len(w) == 2 and all(_finite(x) for x in w) for w in t.waypoints)
+        for j in range(1, len(t.waypoints) if rows_ok else 0):
+            a, b = t.waypoints[j - 1], t.waypoints[j]
+            need(math.hypot(b[0] - a[0], b[1] - a[1]) > 0, f"{k}.waypoints[{j}]",
+                 f"must differ from the previous waypoint, got {b!r} twice")
+        need(len(t.speeds) >= 1, f"{k}.speeds", "needs [time_s, speed_m_s] rows")
+        for j, r in enumerate(t.speeds):
+            ok = (isinstance(r, list) and len(r) == 2 and _finite(r[0]) and 0 <= r[0] <= MAX_DURATION_S
+                  and _finite(r[1]) and 0 <= r[1] <= MAX_OBJECT_SPEED_M_S)
+            need(ok, f"{k}.speeds[{j}]", f"must be [time_s, speed_m_s] with time in [0, {MAX_DURATION_S:g}] s and "
+                 f"speed in [0, {MAX_OBJECT_SPEED_M_S:g}] m/s, got {r!r}")
+        times = [r[0] for r in t.speeds if isinstance(r, list) and r]
+        need(all(b > a for a, b in zip(times, times[1:])), f"{k}.speeds", f"times must increase, got {times!r}")
+        need(len(t.color_rgb) == 3 and all(0 <= x <= 255 for x in t.color_rgb), f"{k}.color_rgb",
+             f"needs 3 values 0..255, got {t.color_rgb!r}")
+        need(t.size_m is None or (len(t.size_m) == 3 and all(_finite(x) and 0 < x <= 50 for x in t.size_m)),
+             f"{k}.size_m", f"needs [length, width, height], each > 0 and <= 50 m, got {t.size_m!r}")
+        within(t.start_offset_m, f"{k}.start_offset_m", 0, 100_000, "m")
     for i, o in enumerate(s.occluders):
         k = f"occluders[{i}]"
         need(o.kind in OCCLUDER_KINDS, f"{k}.kind", f"unknown kind {o.kind!r} (choose from {', '.join(OCCLUDER_KINDS)})")
-        need(len(o.center_ne_m) == 2, f"{k}.center_ne_m", "needs [north_m, east_m]")
-        need(0 < o.height_m < s.vehicle.height_m, f"{k}.height_m", f"must be in (0, vehicle.height_m), got {o.height_m}")
-        need(o.radius_m > 0 and len(o.size_m) == 2 and all(x > 0 for x in o.size_m), f"{k}", "sizes must be > 0")
+        position(o.center_ne_m, f"{k}.center_ne_m")
+        need(_finite(o.height_m) and 0 < o.height_m < s.vehicle.height_m, f"{k}.height_m",
+             f"must be in (0, vehicle.height_m), got {o.height_m!r}")
+        within(o.radius_m, f"{k}.radius_m", 0, 100, "m", lo_open=True)
+        need(len(o.size_m) == 2 and all(_finite(x) and 0 < x <= 1000 for x in o.size_m), f"{k}.size_m",
+             f"needs [length, width], each > 0 and <= 1000 m, got {o.size_m!r}")
+        within(o.heading_deg, f"{k}.heading_deg", -360, 360, "deg")
+    if not errors:
+        pts = [w for t in s.targets for w in t.waypoints]
+        rows = (max(p[0] for p in pts) - min(p[0] for p in pts) + 2 * g.margin_m) / g.meters_per_px
+        cols = (max(p[1] for p in pts) - min(p[1] for p in pts) + 2 * g.margin_m) / g.meters_per_px
+        need(rows * cols <= MAX_GROUND_MAP_PX, "ground",
+             f"the ground map would be {math.ceil(rows)} x {math.ceil(cols)} px ({rows * cols / 1e6:.0f} Mpx, at most "
+             f"{MAX_GROUND_MAP_PX / 1e6:.0f}): shorten the target paths, lower ground.margin_m "
+             f"({g.margin_m:g}) or raise ground.meters_per_px ({g.meters_per_px:g})")
 
 
 def scenario_from_dict(data: dict, source: str = "<scenario>") -> Scenario:

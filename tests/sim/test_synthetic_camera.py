@@ -109,7 +109,7 @@ def test_every_builtin_scenario_loads():
 
 @pytest.mark.parametrize("change, message", [
     ({"colour": 1}, "colour: unknown key"),
-    ({"duration_s": -1}, "duration_s: must be > 0"),
+    ({"duration_s": -1}, "duration_s: must be > 0 and <= 3600 s, got -1"),
     ({"camera": {"hfov_deg": 200}}, "camera.hfov_deg"),
     ({"targets": []}, "exactly one target"),
     ({"targets": [{"waypoints": [[0, 0]], "speeds": [[0, 1]]}]}, "targets[0].waypoints"),
@@ -121,6 +121,75 @@ def test_bad_scenarios_name_the_key(change, message):
     with pytest.raises(ScenarioError) as e:
         scenario_from_dict({**MINIMAL, **change}, "x.toml")
     assert message in str(e.value) and "x.toml" in str(e.value)
+
+
+BASE_TOML = """duration_s = 10.0
+[vehicle]
+height_m = 25.0
+[ground]
+margin_m = 80.0
+[[targets]]
+waypoints = [[0, 0], [50, 0], [50, 40]]
+speeds = [[0, 5.0]]
+"""
+
+
+@pytest.mark.parametrize("old, new, message", [
+    ("duration_s = 10.0", "duration_s = inf", "duration_s: must be > 0 and <= 3600 s, got inf"),
+    ("duration_s = 10.0", "duration_s = 1e308", "duration_s: must be > 0 and <= 3600 s, got 1e+308"),
+    ("[[0, 0], [50, 0], [50, 40]]", "[[0, 0], [nan, 0], [50, 40]]",
+     "targets[0].waypoints[1]: must be [north_m, east_m], finite and within 10000 m of home, got [nan, 0.0]"),
+    ("[[0, 0], [50, 0], [50, 40]]", "[[0, 0], [50, 0], [50, 0], [50, 40]]",
+     "targets[0].waypoints[2]: must differ from the previous waypoint, got [50.0, 0.0] twice"),
+    ("[[0, 0], [50, 0], [50, 40]]", "[[0, 0], [50, 0], [1e9, 40]]", "targets[0].waypoints[2]: must be [north_m"),
+    ("margin_m = 80.0", "margin_m = 1e7", "ground.margin_m: must be >= 0 and <= 1000 m, got 10000000.0"),
+    ("margin_m = 80.0", "margin_m = -500.0", "ground.margin_m: must be >= 0 and <= 1000 m, got -500.0"),
+    ("margin_m = 80.0", "margin_m = 1000.0\nmeters_per_px = 0.02",
+     "ground: the ground map would be 102500 x 102000 px (10455 Mpx, at most 64)"),
+    ("margin_m = 80.0", "margin_m = 80.0\nroad_width_m = -50.0",
+     "ground.road_width_m: must be >= 0.5 and <= 50 m, got -50.0"),
+    ("height_m = 25.0", "height_m = 25.0\nstart_north_m = nan", "vehicle.start_north_m: must be >= -10000 and <= 10000 m, got nan"),
+    ("height_m = 25.0", "height_m = 25.0\nstart_east_m = -inf", "vehicle.start_east_m: must be >= -10000 and <= 10000 m, got -inf"),
+    ("height_m = 25.0", "height_m = 25.0\nfollow_distance_m = inf", "vehicle.follow_distance_m: must be > 0.5 and <= 1000 m"),
+    ("height_m = 25.0", "height_m = nan", "vehicle.height_m: must be >= 1 and <= 500 m, got nan"),
+    ("speeds = [[0, 5.0]]", "speeds = [[0, inf]]",
+     "targets[0].speeds[0]: must be [time_s, speed_m_s] with time in [0, 3600] s and speed in [0, 60] m/s, got [0.0, inf]"),
+    ("speeds = [[0, 5.0]]", "speeds = [[nan, 5.0]]", "targets[0].speeds[0]: must be [time_s, speed_m_s]"),
+    ("speeds = [[0, 5.0]]", "speeds = [[0, 5.0]]\nsize_m = [4.5, inf, 1.5]", "targets[0].size_m: needs [length, width, height]"),
+    ("speeds = [[0, 5.0]]", "speeds = [[0, 5.0]]\nstart_offset_m = nan", "targets[0].start_offset_m: must be >= 0"),
+    ("speeds = [[0, 5.0]]", "speeds = [[0, 5.0]]\n[[occluders]]\nkind = 'tree'\ncenter_ne_m = [nan, 0]",
+     "occluders[0].center_ne_m: must be [north_m, east_m], finite"),
+    ("speeds = [[0, 5.0]]", "speeds = [[0, 5.0]]\n[[occluders]]\nkind = 'tree'\ncenter_ne_m = [0, 0]\nradius_m = inf",
+     "occluders[0].radius_m: must be > 0 and <= 100 m, got inf"),
+])
+def test_out_of_range_scenario_values_are_rejected_at_load(tmp_path, old, new, message):
+    """Issue 15: inf/NaN/absurd scenario values gave tracebacks or a late "target is not visible"."""
+    assert old in BASE_TOML
+    p = tmp_path / "bad.toml"
+    p.write_text(BASE_TOML.replace(old, new, 1))
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(p)
+    text = str(e.value)
+    assert text.startswith(f"scenario {p}: ") and message in text
+    assert "\n" not in text and "; " not in text          # one line, one problem
+
+
+def test_base_scenario_of_the_range_tests_is_valid_and_renders(tmp_path):
+    p = tmp_path / "ok.toml"
+    p.write_text(BASE_TOML)
+    r = render_sequence(load_scenario(p), num_frames=2)
+    assert len(r.frames) == 2
+
+
+def test_replay_rejects_an_infinite_scenario_duration_with_one_line(tmp_path, capsys):
+    from app.cli import main
+
+    p = tmp_path / "inf.toml"
+    p.write_text(BASE_TOML.replace("duration_s = 10.0", "duration_s = inf"))
+    assert main(["replay", "--scenario", str(p), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "Traceback" not in err and len(err.splitlines()) == 1
+    assert str(p) in err and "duration_s" in err and "inf" in err
 
 
 def test_scenario_files(tmp_path):
