@@ -77,7 +77,33 @@ def read_checkpoint(path: str | os.PathLike[str]) -> dict[str, torch.Tensor]:
             raise CheckpointError(f"cannot read checkpoint {p}: {exc}") from None
     except Exception as exc:  # noqa: BLE001
         raise CheckpointError(f"cannot read checkpoint {p}: {type(exc).__name__}: {exc}") from None
-    return _extract_state_dict(obj, p)
+    sd = _extract_state_dict(obj, p)
+    check_finite(sd, f"checkpoint {p}")
+    return sd
+
+
+def check_finite(state_dict: Mapping[str, torch.Tensor], source: str = "checkpoint") -> None:
+    """Raise :class:`CheckpointError` naming ``source`` and the first floating-point tensor (in file order)
+    holding a NaN or an infinity, with how many and where the first is.
+
+    One pass over each tensor: its sum in float64 is finite exactly when every float16/bfloat16/float32 value
+    is (their magnitudes are far below float64's overflow); only a non-finite sum, or a float64 tensor, is
+    then searched element-wise.
+    """
+    for name, t in state_dict.items():
+        if not (t.is_floating_point() or t.is_complex()) or t.numel() == 0:
+            continue
+        if t.dtype != torch.float64 and not t.is_complex() and torch.isfinite(t.sum(dtype=torch.float64)):
+            continue
+        bad = ~torch.isfinite(t)
+        n_bad = int(bad.sum())
+        if n_bad == 0:
+            continue
+        first = tuple(int(i) for i in torch.nonzero(bad)[0]) if t.ndim else ()
+        kinds = ", ".join(k for k, m in (("NaN", torch.isnan(t)), ("inf", torch.isinf(t))) if bool(m.any()))
+        raise CheckpointError(f"{source}: tensor {name} {tuple(t.shape)} holds {n_bad} non-finite value(s) "
+                              f"({kinds}; first at index {first}) of {t.numel()}: the weights are corrupt (a "
+                              "diverged training run or a damaged file); no box from them would mean anything")
 
 
 def _extract_state_dict(obj: Any, p: Path) -> dict[str, torch.Tensor]:

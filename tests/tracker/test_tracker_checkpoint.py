@@ -99,3 +99,43 @@ def test_guess_variant(golden_checkpoint):
     assert guess_variant(build_sglatrack("vit").state_dict()) == "vit"
     assert guess_variant(build_sglatrack("eva").state_dict()) == "eva"
     assert guess_variant({"x": torch.zeros(1)}) is None
+
+
+@pytest.mark.parametrize("dtype, bad, kinds", [(torch.float32, float("nan"), "NaN"),
+                                               (torch.float16, float("inf"), "inf"),
+                                               (torch.float64, float("-inf"), "inf")])
+def test_non_finite_weights_are_refused_naming_file_and_tensor(tmp_path, dtype, bad, kinds):
+    """Issue 15: a checkpoint with NaN weights loaded and gave constant 0,0,10,10 boxes with exit 0."""
+    torch.manual_seed(0)
+    sd = {k: v.to(dtype) if v.is_floating_point() else v for k, v in build_sglatrack("deit").state_dict().items()}
+    name = "backbone.blocks.3.attn.qkv.weight"
+    sd[name][5, 7] = bad
+    sd[name][9, 1] = bad
+    p = save_checkpoint(sd, tmp_path / "bad.pth.tar")
+    with pytest.raises(CheckpointError) as e:
+        SGLATrackTracker.from_checkpoint(p, SGLATrackConfig(variant="deit"))
+    msg = str(e.value)
+    assert str(p) in msg and f"tensor {name} (576, 192) holds 2 non-finite value(s) ({kinds}; first at index (5, 7))" in msg
+
+
+def test_first_bad_tensor_in_file_order_is_named_and_finite_large_values_pass(tmp_path):
+    sd = {"a": torch.full((3,), 6.0e4, dtype=torch.float16), "b": torch.tensor([1.0, float("nan")]),
+          "c": torch.tensor([float("inf")]), "steps": torch.tensor([2**62]), "d": torch.full((4,), 1e308, dtype=torch.float64)}
+    p = tmp_path / "x.pth"
+    torch.save({"net": sd}, p)
+    with pytest.raises(CheckpointError, match=r"tensor b \(2,\) holds 1 non-finite value\(s\) \(NaN; first at index \(1,\)\)"):
+        read_checkpoint(p)
+    del sd["b"], sd["c"]
+    torch.save({"net": sd}, p)           # float16 near its max and float64 near 1e308 are finite: accepted
+    assert set(read_checkpoint(p)) == {"a", "steps", "d"}
+
+
+def test_replay_with_a_nan_checkpoint_exits_2_with_one_line(tmp_path, capsys):
+    from app.cli import main
+
+    sd = build_sglatrack("deit").state_dict()
+    sd["box_head.conv1_ctr.0.weight"].fill_(float("nan"))
+    p = save_checkpoint(sd, tmp_path / "nan.pth.tar")
+    assert main(["replay", "--checkpoint", str(p), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(p) in err and "box_head.conv1_ctr.0.weight" in err
