@@ -17,9 +17,9 @@ from control.params import param, section
 class PidGains:
     """Gains of one PID block (units depend on the loop; see the parent table)."""
 
-    kp: float = param(1.0, "{out} per {err}", "Proportional gain.", ge=0.0)
-    ki: float = param(0.0, "{out} per ({err} s)", "Integral gain (0 disables the integrator).", ge=0.0)
-    kd: float = param(0.0, "{out} per ({err}/s)", "Derivative gain, applied to the filtered rate of the measurement.", ge=0.0)
+    kp: float = param(1.0, "{out} per {err}", "Proportional gain.", ge=0.0, le=100.0)
+    ki: float = param(0.0, "{out} per ({err} s)", "Integral gain (0 disables the integrator).", ge=0.0, le=100.0)
+    kd: float = param(0.0, "{out} per ({err}/s)", "Derivative gain, applied to the filtered rate of the measurement.", ge=0.0, le=100.0)
     derivative_filter_tau_s: float = param(
         0.2, "s", "Time constant of the first-order low-pass on the derivative term.", gt=0.0, le=10.0
     )
@@ -30,24 +30,26 @@ class FilterConfig:
     """Kalman filter over the target box in image pixels (state: centre, size and their rates)."""
 
     center_accel_std_px_s2: float = param(
-        230.0, "px/s^2", "Process noise: std of the box centre's white acceleration.", gt=0.0
+        230.0, "px/s^2", "Process noise: std of the box centre's white acceleration.", gt=0.0, le=1e5
     )
     size_accel_std_px_s2: float = param(
-        7.6, "px/s^2", "Process noise: std of the box width/height white acceleration.", gt=0.0
+        7.6, "px/s^2", "Process noise: std of the box width/height white acceleration.", gt=0.0, le=1e5
     )
     measurement_std_px: float = param(
-        14.0, "px", "Measurement noise std of a box coordinate at tracker score 1 (grows as 1/score).", gt=0.0
+        14.0, "px", "Measurement noise std of a box coordinate at tracker score 1 (grows as 1/score).", gt=0.0,
+        le=1000.0,
     )
     score_floor: float = param(
         0.1, "-", "Lowest score used when scaling measurement noise (noise std <= measurement_std_px / score_floor).",
         gt=0.0, le=1.0,
     )
     initial_velocity_std_px_s: float = param(
-        150.0, "px/s", "Initial std of the centre/size rates when the filter starts on a first box.", gt=0.0
+        150.0, "px/s", "Initial std of the centre/size rates when the filter starts on a first box.", gt=0.0,
+        le=1e5,
     )
     gate_mahalanobis_sq: float = param(
         18.5, "-", "Gate: a measurement whose squared Mahalanobis distance exceeds this is rejected "
-        "(4 degrees of freedom; 18.5 is the 99.9% chi-square point).", gt=0.0,
+        "(4 degrees of freedom; 18.5 is the 99.9% chi-square point).", gt=0.0, le=1000.0,
     )
     rotation_compensation: bool = param(
         True, "-", "Shift the predicted box by the camera's own rotation (vehicle yaw, gimbal pitch/yaw) between frames."
@@ -91,7 +93,7 @@ class YawConfig(_AngularLoopRadians):
         err="rad", out="rad/s",
     )
     deadband_deg: float = param(0.5, "deg", "Bearing errors smaller than this are treated as zero.", ge=0.0, le=20.0)
-    max_accel_deg_s2: float = param(360.0, "deg/s^2", "Slew limit of the yaw-rate command.", gt=0.0)
+    max_accel_deg_s2: float = param(360.0, "deg/s^2", "Slew limit of the yaw-rate command.", gt=0.0, le=3600.0)
 
 
 @dataclass
@@ -114,7 +116,7 @@ class GimbalConfig(_AngularLoopRadians):
         err="rad", out="rad/s",
     )
     deadband_deg: float = param(0.3, "deg", "Angular errors smaller than this are treated as zero.", ge=0.0, le=20.0)
-    max_accel_deg_s2: float = param(480.0, "deg/s^2", "Slew limit of the gimbal rate command.", gt=0.0)
+    max_accel_deg_s2: float = param(480.0, "deg/s^2", "Slew limit of the gimbal rate command.", gt=0.0, le=3600.0)
 
 
 @dataclass
@@ -126,8 +128,9 @@ class FollowConfig:
         "assumed to be desired_distance_m) or 'ground_plane' (camera ray and height above flat ground).",
         choices=("box_size", "ground_plane"),
     )
-    desired_distance_m: float = param(10.0, "m", "Follow distance to hold (horizontal for ground_plane).", gt=0.5)
-    max_speed_m_s: float = param(5.0, "m/s", "Largest forward/lateral speed the follow loop asks for.", gt=0.0)
+    desired_distance_m: float = param(10.0, "m", "Follow distance to hold (horizontal for ground_plane).", gt=0.5,
+                                      le=1000.0)
+    max_speed_m_s: float = param(5.0, "m/s", "Largest forward/lateral speed the follow loop asks for.", gt=0.0, le=30.0)
     forward_pid: PidGains = section(
         lambda: PidGains(kp=0.9, ki=0.34, kd=0.28, derivative_filter_tau_s=0.3),
         "Forward PID gains (error: distance minus desired distance, m; output: forward speed, m/s).",
@@ -139,8 +142,8 @@ class FollowConfig:
         "Lateral PID gains (error: target's lateral offset, m, right positive; output: right speed, m/s).",
         err="m", out="m/s",
     )
-    deadband_m: float = param(0.3, "m", "Distance/offset errors smaller than this are treated as zero.", ge=0.0)
-    max_accel_m_s2: float = param(2.1, "m/s^2", "Slew limit of the forward/lateral speed command.", gt=0.0)
+    deadband_m: float = param(0.3, "m", "Distance/offset errors smaller than this are treated as zero.", ge=0.0, le=10.0)
+    max_accel_m_s2: float = param(2.1, "m/s^2", "Slew limit of the forward/lateral speed command.", gt=0.0, le=20.0)
     min_ground_ray_deg: float = param(
         3.0, "deg", "ground_plane: the camera ray must point at least this far below the horizon.", gt=0.0, lt=90.0
     )
@@ -155,31 +158,32 @@ class HeightConfig:
     """Height-above-ground loop (vertical speed, NED down positive in the command)."""
 
     enabled: bool = param(True, "-", "Command a vertical speed that holds desired_height_m.")
-    desired_height_m: float = param(10.0, "m", "Height above ground to hold while following.", gt=0.0)
+    desired_height_m: float = param(10.0, "m", "Height above ground to hold while following.", gt=0.0, le=1000.0)
     pid: PidGains = section(
         lambda: PidGains(kp=0.6, ki=0.02, kd=0.0, derivative_filter_tau_s=0.3),
         "Height PID gains (error: desired minus measured height, m; output: climb speed, m/s).",
         err="m", out="m/s",
     )
-    deadband_m: float = param(0.2, "m", "Height errors smaller than this are treated as zero.", ge=0.0)
-    max_accel_m_s2: float = param(1.0, "m/s^2", "Slew limit of the vertical speed command.", gt=0.0)
+    deadband_m: float = param(0.2, "m", "Height errors smaller than this are treated as zero.", ge=0.0, le=10.0)
+    max_accel_m_s2: float = param(1.0, "m/s^2", "Slew limit of the vertical speed command.", gt=0.0, le=20.0)
 
 
 @dataclass
 class LimitsConfig:
     """Safety envelope applied to every command after the controllers (hard clamps and geofence)."""
 
-    max_horizontal_speed_m_s: float = param(8.0, "m/s", "Largest horizontal speed (norm of forward and right).", gt=0.0)
-    max_vertical_speed_m_s: float = param(2.0, "m/s", "Largest climb or descent speed.", gt=0.0)
+    max_horizontal_speed_m_s: float = param(8.0, "m/s", "Largest horizontal speed (norm of forward and right).", gt=0.0,
+                                            le=30.0)
+    max_vertical_speed_m_s: float = param(2.0, "m/s", "Largest climb or descent speed.", gt=0.0, le=10.0)
     max_yaw_rate_deg_s: float = param(60.0, "deg/s", "Largest vehicle yaw rate.", gt=0.0, le=360.0)
-    min_height_m: float = param(3.0, "m", "Lowest height above ground: no descent below it.", ge=0.0)
-    max_height_m: float = param(100.0, "m", "Highest height above ground: no climb above it.", gt=0.0)
+    min_height_m: float = param(3.0, "m", "Lowest height above ground: no descent below it.", ge=0.0, le=1000.0)
+    max_height_m: float = param(100.0, "m", "Highest height above ground: no climb above it.", gt=0.0, le=1000.0)
     max_distance_from_home_m: float = param(
-        300.0, "m", "Geofence radius around home (horizontal): no motion further out.", gt=0.0
+        300.0, "m", "Geofence radius around home (horizontal): no motion further out.", gt=0.0, le=10000.0
     )
     boundary_margin_m: float = param(
         5.0, "m", "Within this distance of a height or geofence boundary the speed towards it shrinks linearly to 0.",
-        ge=0.0,
+        ge=0.0, le=100.0,
     )
     geofence_action: str = param(
         "hold", "-", "Outside the geofence: 'hold' (brake and hold until back inside) or 'abort' (stop following).",
@@ -189,7 +193,7 @@ class LimitsConfig:
     gimbal_pitch_max_deg: float = param(20.0, "deg", "Highest gimbal pitch relative to the body.", ge=-180.0, le=180.0)
     gimbal_yaw_min_deg: float = param(-160.0, "deg", "Lowest gimbal yaw relative to the body (negative = left).", ge=-180.0, le=180.0)
     gimbal_yaw_max_deg: float = param(160.0, "deg", "Highest gimbal yaw relative to the body.", ge=-180.0, le=180.0)
-    gimbal_max_rate_deg_s: float = param(90.0, "deg/s", "Largest gimbal pitch or yaw rate.", gt=0.0)
+    gimbal_max_rate_deg_s: float = param(90.0, "deg/s", "Largest gimbal pitch or yaw rate.", gt=0.0, le=720.0)
 
     @property
     def max_yaw_rate_rad_s(self) -> float:
@@ -209,22 +213,25 @@ class StateMachineConfig:
     track_min_score: float = param(
         0.3, "-", "While following, a frame below this score counts as a miss (target not seen).", gt=0.0, le=1.0
     )
-    acquire_timeout_s: float = param(10.0, "s", "Acquiring without a lock for this long goes to lost.", gt=0.0)
+    acquire_timeout_s: float = param(10.0, "s", "Acquiring without a lock for this long goes to lost.", gt=0.0,
+                                     le=600.0)
     coast_timeout_s: float = param(
-        2.0, "s", "Coasting (predicting, slowing down linearly to a stop) lasts at most this long, then lost.", gt=0.0
+        2.0, "s", "Coasting (predicting, slowing down linearly to a stop) lasts at most this long, then lost.", gt=0.0,
+        le=60.0,
     )
     soft_start_s: float = param(
-        1.0, "s", "After follow engages, every command limit ramps linearly from 0 to full over this time.", ge=0.0
+        1.0, "s", "After follow engages, every command limit ramps linearly from 0 to full over this time.", ge=0.0,
+        le=60.0,
     )
     max_step_gap_s: float = param(
         0.5, "s", "A gap between two control steps longer than this restarts the controllers with a soft start.",
-        gt=0.0,
+        gt=0.0, le=10.0,
     )
     search_enabled: bool = param(False, "-", "When lost, sweep the yaw (bounded) to look for the target.")
     search_max_angle_deg: float = param(
         90.0, "deg", "Lost yaw search sweeps at most this far either side of the heading at loss.", gt=0.0, le=180.0
     )
-    search_yaw_rate_deg_s: float = param(15.0, "deg/s", "Yaw rate of the lost search sweep.", gt=0.0)
+    search_yaw_rate_deg_s: float = param(15.0, "deg/s", "Yaw rate of the lost search sweep.", gt=0.0, le=360.0)
 
     @property
     def search_max_angle_rad(self) -> float:

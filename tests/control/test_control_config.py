@@ -9,7 +9,8 @@ import pytest
 from app.cli import main
 from control.config import ControlConfig
 from control.config_docs import replace_table
-from control.config_io import config_from_dict, config_to_toml, iter_keys, load_config, markdown_key_table
+from control.config_io import (check_key_value, config_from_dict, config_to_toml, iter_keys, load_config,
+                               markdown_key_table)
 from control.errors import ConfigError
 
 if sys.version_info >= (3, 11):
@@ -49,7 +50,7 @@ def test_toml_and_yaml_files_load_and_partial_tables_keep_defaults(tmp_path: Pat
 
 
 @pytest.mark.parametrize("text,message", [
-    ("[follow]\nmax_speed_m_s = -1\n", "f.toml: follow.max_speed_m_s: -1 is out of range (must be > 0)"),
+    ("[follow]\nmax_speed_m_s = -1\n", "f.toml: follow.max_speed_m_s: -1 is out of range (must be > 0 and <= 30)"),
     ("[follow]\nmax_sped_m_s = 2\n", "f.toml: follow.max_sped_m_s: unknown key (did you mean 'follow.max_speed_m_s'?)"),
     ("[folow]\nx = 1\n", "f.toml: folow: unknown key (did you mean 'follow'?)"),
     ("[limits]\nmin_height_m = \"low\"\n", "f.toml: limits.min_height_m: 'low' has the wrong type (expected a number)"),
@@ -58,7 +59,12 @@ def test_toml_and_yaml_files_load_and_partial_tables_keep_defaults(tmp_path: Pat
     ("[state_machine]\nacquire_frames = 0\n", "state_machine.acquire_frames: 0 is out of range (must be >= 1 and <= 1000)"),
     ("[follow]\nmax_speed_m_s = true\n", "follow.max_speed_m_s: true has the wrong type (expected a number)"),
     ("[follow]\ndistance_source = \"laser\"\n", "follow.distance_source: 'laser' is out of range (must be one of: box_size, ground_plane)"),
-    ("[filter]\nmeasurement_std_px = nan\n", "filter.measurement_std_px: nan is out of range (must be > 0)"),
+    ("[filter]\nmeasurement_std_px = nan\n", "filter.measurement_std_px: nan is out of range (must be > 0 and <= 1000)"),
+    ("[limits]\nmax_horizontal_speed_m_s = 1e308\n",
+     "f.toml: limits.max_horizontal_speed_m_s: 1e+308 is out of range (must be > 0 and <= 30)"),
+    ("[limits]\nmax_distance_from_home_m = inf\n",
+     "f.toml: limits.max_distance_from_home_m: inf is out of range (must be > 0 and <= 10000)"),
+    ("[state_machine]\ncoast_timeout_s = -inf\n", "state_machine.coast_timeout_s: -inf is out of range (must be > 0 and <= 60)"),
     ("follow = 3\n", "f.toml: follow: expected a table of keys, got 3"),
     ("[limits]\nmin_height_m = 50\nmax_height_m = 40\n", "limits.min_height_m: 50 must be below limits.max_height_m (40)"),
     ("[state_machine]\ntrack_min_score = 0.8\n", "state_machine.track_min_score: 0.8 must not exceed state_machine.acquire_min_score (0.5)"),
@@ -116,7 +122,7 @@ def test_cli_config_check_valid_and_invalid(tmp_path: Path, capsys) -> None:
     assert main(["config", "--check", str(bad)]) == 2
     captured = capsys.readouterr()
     assert captured.out == ""
-    assert f"sglafollow: error: {bad}: follow.max_speed_m_s: -1 is out of range (must be > 0)" in captured.err
+    assert f"sglafollow: error: {bad}: follow.max_speed_m_s: -1 is out of range (must be > 0 and <= 30)" in captured.err
     assert "Traceback" not in captured.err
     assert main(["config", "--check", str(tmp_path / "none.toml")]) == 2
     assert "configuration file not found" in capsys.readouterr().err
@@ -128,3 +134,41 @@ def test_docs_key_table_matches_the_dataclasses() -> None:
         assert f"`{info.key}`" in text, f"docs/control.md does not mention {info.key}"
     assert replace_table(text) == text, "key table is stale: regenerate with python -m control.config_docs --write"
     assert markdown_key_table() in text
+
+
+NUMERIC_KEYS = [info for info in iter_keys(ControlConfig()) if info.type in (int, float)]
+
+
+def test_every_numeric_key_has_a_finite_range_that_holds_its_default() -> None:
+    """Issue 15: e.g. limits.max_horizontal_speed_m_s = 1e308 was accepted (only a lower bound)."""
+    for info in NUMERIC_KEYS:
+        spec = info.spec
+        low, high = (spec.gt if spec.gt is not None else spec.ge), (spec.lt if spec.lt is not None else spec.le)
+        assert low is not None and high is not None, f"{info.key} has no {'lower' if low is None else 'upper'} bound"
+        assert low < high and not spec.violates(info.value), info.key
+        assert f"and {'<' if spec.lt is not None else '<='} {high:g}" in spec.range_text(), info.key
+
+
+@pytest.mark.parametrize("key", [info.key for info in NUMERIC_KEYS])
+def test_non_finite_and_huge_values_are_rejected_for_every_key(key: str) -> None:
+    info = next(i for i in NUMERIC_KEYS if i.key == key)
+    bad = [1e308, -1e308] + ([float("nan"), float("inf"), float("-inf")] if info.type is float else [2**62])
+    for value in bad:
+        problems = check_key_value(key, value)
+        assert len(problems) == 1 and problems[0][0] == key, (key, value, problems)
+        assert "out of range (must be " in problems[0][1] or "wrong type" in problems[0][1], problems
+    assert check_key_value(key, info.value) == []
+
+
+def test_shipped_configurations_and_tuning_spaces_fit_the_ranges() -> None:
+    from sim_replay.tuning.space import load_space
+
+    tuning = Path(__file__).resolve().parents[2] / "docs" / "tuning"
+    files = sorted(tuning.glob("*.toml"))
+    assert files, "docs/tuning/*.toml not found"
+    for path in files:
+        load_config(path)
+    for offline in (False, True):
+        for param in load_space(None, offline=offline).searched:
+            info = next(i for i in NUMERIC_KEYS if i.key == param.key)
+            assert not info.spec.violates(param.low) and not info.spec.violates(param.high), param.key
