@@ -64,8 +64,15 @@ def validate_frame(frame: object, name: str = "frame") -> np.ndarray:
     return frame
 
 
+#: A box may be at most this many times the frame's width and height (a target a little larger than the
+#: frame, e.g. close up, is fine; beyond that the box is a mistake and its context crop would not fit memory).
+MAX_BOX_TO_FRAME = 2.0
+
+
 def validate_box(box: Sequence[float] | np.ndarray, frame_shape: tuple[int, ...], name: str = "box") -> BoxXYWH:
-    """Check a ``(x, y, w, h)`` pixel box: 4 finite numbers, positive size, overlapping the frame."""
+    """Check a ``(x, y, w, h)`` pixel box against a frame of ``frame_shape`` (H, W, ...): 4 finite numbers, a
+    positive size of at most :data:`MAX_BOX_TO_FRAME` times the frame's, and at least one pixel of overlap
+    with the frame in x and in y. Raises :class:`TrackerInputError` naming the box and the frame size."""
     try:
         vals = [float(v) for v in np.asarray(box, dtype=np.float64).reshape(-1)]
     except (TypeError, ValueError):
@@ -78,8 +85,14 @@ def validate_box(box: Sequence[float] | np.ndarray, frame_shape: tuple[int, ...]
     if w <= 0 or h <= 0:
         raise TrackerInputError(f"{name} {tuple(vals)} has non-positive size (w={w}, h={h})")
     H, W = frame_shape[:2]
+    if w > MAX_BOX_TO_FRAME * W or h > MAX_BOX_TO_FRAME * H:
+        raise TrackerInputError(f"{name} {tuple(vals)} is too large for the {W}x{H} frame (w and h may be at most "
+                                f"{MAX_BOX_TO_FRAME:g} times the frame's: {MAX_BOX_TO_FRAME * W:g} x "
+                                f"{MAX_BOX_TO_FRAME * H:g} px)")
     if x >= W or y >= H or x + w <= 0 or y + h <= 0:
         raise TrackerInputError(f"{name} {tuple(vals)} lies entirely outside the {W}x{H} frame")
+    if min(x + w, W) - max(x, 0.0) < 1.0 or min(y + h, H) - max(y, 0.0) < 1.0:
+        raise TrackerInputError(f"{name} {tuple(vals)} overlaps the {W}x{H} frame by less than one pixel")
     return (x, y, w, h)
 
 

@@ -167,3 +167,50 @@ def test_factory_names_and_errors():
     with pytest.raises(TrackerError, match="unknown tracker"):
         create_tracker("siamfc")
     assert create_tracker("mil").name == "mil"
+
+
+@pytest.mark.parametrize("box, match", [
+    ((0, 0, 1e12, 1e12), r"init box \(0.0, 0.0, 1000000000000.0, 1000000000000.0\) is too large for the 320x240 "
+                         r"frame \(w and h may be at most 2 times the frame's: 640 x 480 px\)"),
+    ((0, 0, 641, 100), "too large for the 320x240 frame"),
+    ((0, 0, 100, 480.5), "too large for the 320x240 frame"),
+    ((319.5, 10, 20, 20), r"overlaps the 320x240 frame by less than one pixel"),
+    ((-19.5, 10, 20, 20), r"overlaps the 320x240 frame by less than one pixel"),
+])
+def test_absurd_boxes_are_rejected_by_every_tracker(network, box, match):
+    """Issue 15: ``track --init-box 0,0,1e12,1e12`` overlapped the frame and ran into a traceback."""
+    from tracker.classical import CLASSICAL_TRACKERS, OpenCVTracker
+
+    trackers = [_tracker(network)]
+    for name in CLASSICAL_TRACKERS:
+        try:
+            trackers.append(OpenCVTracker(name))
+        except TrackerError:            # not in this OpenCV build
+            pass
+    assert len(trackers) >= 2
+    for t in trackers:
+        with pytest.raises(TrackerInputError, match=match):
+            t.initialize(_frame(), box)
+    t = _tracker(network)
+    t.initialize(_frame(), (100, 100, 40, 30))
+    with pytest.raises(TrackerInputError, match=match.replace("init box", "prior_box")):
+        t.track(_frame(1), prior_box=box)
+
+
+def test_boxes_up_to_twice_the_frame_and_one_pixel_of_overlap_are_accepted(network):
+    t = _tracker(network)
+    t.initialize(_frame(), (-160, -120, 640, 480))     # twice the frame, centred on it
+    t.initialize(_frame(), (319, 239, 20, 20))          # one pixel inside the corner
+    assert t.track(_frame(1)).box_xywh
+
+
+def test_track_command_rejects_a_huge_init_box_with_one_line(tmp_path, capsys):
+    from app.cli import main
+    from app.demo_video import generate_demo_clip
+
+    clip = generate_demo_clip(tmp_path / "c.mp4", num_frames=3)
+    assert main(["track", "--input", str(clip.video_path), "--init-box", "0,0,1e12,1e12", "--tracker", "mil",
+                 "--output", str(tmp_path / "o.txt")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert "(0.0, 0.0, 1000000000000.0, 1000000000000.0) is too large for the" in err and " frame " in err
