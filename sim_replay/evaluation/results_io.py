@@ -9,6 +9,9 @@ For a sequence ``<name>`` a result folder holds:
 
 Files are written to a temporary name and renamed, box file last, so a ``<name>.txt`` that exists with one
 line per frame marks a finished sequence. When reading, comma, tab or whitespace separators are accepted.
+Other trackers' result folders may name files differently; :func:`find_result_file` also looks for
+``<prefix>_<name>.txt`` (e.g. pytracking's ``uav_bike1.txt``), a case-insensitive match and the GOT-10k
+toolkit's ``<name>/<name>_001.txt``.
 
 Reading a box file for scoring (:func:`load_sequence_result`) is lenient per frame, strict per file: a line
 that is not four numbers (blank, wrong count, not a number) and the frames past the file's last line have no
@@ -16,9 +19,6 @@ box (a NaN row), which the evaluation counts as a failed frame (:mod:`sim_replay
 :class:`SequenceResult` says how many and where the first one is, so the report can name them. A file that is
 missing or cannot be read as UTF-8 text is a :class:`ResultsError`. Lines beyond the sequence's frames are
 ignored (as pytracking does for LaSOT's monkey-17).
-Other trackers' result folders may name files differently; :func:`find_result_file` also looks for
-``<prefix>_<name>.txt`` (e.g. pytracking's ``uav_bike1.txt``), a case-insensitive match and the GOT-10k
-toolkit's ``<name>/<name>_001.txt``.
 """
 from __future__ import annotations
 
