@@ -18,6 +18,7 @@ import numpy as np
 
 from tracker.errors import TrackerError
 from tracker.interface import Tracker, TrackResult, validate_box, validate_frame
+from tracker.names import CLASSICAL_TRACKERS
 
 
 def _factory(name: str) -> Optional[Callable[[], object]]:
@@ -32,9 +33,6 @@ def _factory(name: str) -> Optional[Callable[[], object]]:
         if fn is not None:
             return fn
     return None
-
-
-CLASSICAL_TRACKERS: tuple[str, ...] = ("mil", "kcf", "csrt")
 
 
 def available_classical_trackers() -> list[str]:

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass
 from typing import Optional, Sequence
 
 import numpy as np
@@ -15,57 +14,14 @@ import torch
 from tracker.checkpoint import load_into
 from tracker.errors import TrackerError
 from tracker.interface import BoxXYWH, Tracker, TrackResult, validate_box, validate_frame
-from tracker.inference import BACKEND_NAMES, BackendOptions, create_backend, decode_maps
+from tracker.inference import BackendOptions, create_backend, decode_maps
 from tracker.inference.base import MAP_SCORE
-from tracker.models import INFERENCE_MODES, SGLATrack, build_sglatrack
+from tracker.models import SGLATrack, build_sglatrack
 from tracker.postprocessing import clip_box, map_box_back
 from tracker.preprocessing import CropBuffer, sample_target
+from tracker.sglatrack_config import SGLATrackConfig
 
-
-@dataclass
-class SGLATrackConfig:
-    """Options of :class:`SGLATrackTracker`.
-
-    Attributes:
-        variant: ``deit`` (default, SGLATrack-DeiT*), ``vit`` or ``eva``.
-        mode: inference mode, one of ``direct`` (default: l* = 6 + selection module), ``adaptive``,
-            ``fixed``, ``full`` (see :class:`tracker.models.backbone.SGLATrackBackbone`).
-        saturation_threshold: ``adaptive`` mode's cosine-similarity threshold mu (0..1).
-        fixed_block: ``fixed`` mode's single later block (0-based, 6..11).
-        use_hann_window: multiply the score map by the cosine window before taking the peak (official: on).
-        clip_margin_px: ``clip_box`` margin in pixels (official: 10).
-        device: ``cpu`` (default) or ``cuda`` / ``cuda:N`` (only when asked and present).
-        fused_attn: ``eager`` backend only: fused scaled-dot-product attention (differs from the official
-            explicit path by ~1e-6 in features and ~1e-4 px in boxes).
-        backend: inference backend (:data:`tracker.inference.BACKEND_NAMES`): ``auto`` (default: the fastest
-            this machine runs for the mode, see :mod:`tracker.inference.registry`), ``eager`` (the bit-exact
-            float32 reference), ``torch-fp32``, ``torch-bf16``, ``openvino``, ``openvino-fp32``,
-            ``onnxruntime``, ``cuda-fp16``.
-        threads: CPU threads of the OpenVINO / ONNX Runtime backends (default: torch's thread count).
-    """
-
-    variant: str = "deit"
-    mode: str = "direct"
-    saturation_threshold: float = 0.92
-    fixed_block: int = 6
-    use_hann_window: bool = True
-    clip_margin_px: float = 10.0
-    device: str = "cpu"
-    fused_attn: bool = False
-    backend: str = "auto"
-    threads: Optional[int] = None
-
-    def validate(self) -> None:
-        if self.mode not in INFERENCE_MODES:
-            raise TrackerError(f"unknown inference mode {self.mode!r}; choose one of: {', '.join(INFERENCE_MODES)}")
-        if not 0.0 < self.saturation_threshold < 1.0:
-            raise TrackerError(f"saturation_threshold must be in (0, 1), got {self.saturation_threshold}")
-        if not 6 <= self.fixed_block <= 11:
-            raise TrackerError(f"fixed_block must be one of the later blocks 6..11, got {self.fixed_block}")
-        if self.backend not in BACKEND_NAMES:
-            raise TrackerError(f"unknown inference backend {self.backend!r}; choose one of: {', '.join(BACKEND_NAMES)}")
-        if self.threads is not None and not self.threads >= 1:
-            raise TrackerError(f"threads must be at least 1, got {self.threads}")
+__all__ = ["SGLATrackConfig", "SGLATrackTracker", "resolve_device"]
 
 
 def resolve_device(name: str) -> torch.device:
