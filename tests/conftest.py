@@ -29,6 +29,21 @@ def pytest_unconfigure(config) -> None:
         _CACHE_DIR.cleanup()
 
 
+def nano_models_root() -> Path:
+    """The NanoTrack v2 ONNX files (never shipped by the project): ``SGLAFOLLOW_NANO_MODELS``, default
+    ``../shared/models/nanotrack_v2`` next to the checkout."""
+    return Path(os.environ.get("SGLAFOLLOW_NANO_MODELS", REPO_ROOT.parent / "shared" / "models" / "nanotrack_v2"))
+
+
+@pytest.fixture(scope="session")
+def nano_models_dir() -> Path:
+    d = nano_models_root()
+    if not all((d / n).is_file() for n in ("nanotrack_backbone_sim.onnx", "nanotrack_head_sim.onnx")):
+        pytest.skip(f"NanoTrack models not found in {d} (set SGLAFOLLOW_NANO_MODELS to the folder holding "
+                    "nanotrack_backbone_sim.onnx and nanotrack_head_sim.onnx)")
+    return d
+
+
 def golden_root() -> Path:
     return Path(os.environ.get("SGLAFOLLOW_GOLDEN", REPO_ROOT.parent / "shared" / "golden"))
 
