@@ -43,7 +43,7 @@ from sim_replay.evaluation.results_io import is_complete, read_values, write_seq
 from sim_replay.link_replay import ControlStats, LinkReplayConfig, track_through_link
 from tracker.errors import TrackerInputError
 from tracker.interface import Tracker
-from tracker.sglatrack import SGLATrackConfig
+from tracker.spec import TrackerSpec
 
 
 @dataclass
@@ -51,13 +51,12 @@ class BenchmarkConfig:
     """Options of :func:`run_benchmark`.
 
     Attributes:
-        tracker: tracker name for :func:`tracker.factory.create_tracker` (``sglatrack``, ``mil``, ...).
-        checkpoint: SGLATrack checkpoint file (required for ``sglatrack``).
-        tracker_config: SGLATrack options (variant, mode, device); ``None`` for the defaults.
+        tracker: the tracker (:class:`tracker.spec.TrackerSpec`: name, weights or model files, SGLATrack
+            options), built by :func:`tracker.factory.build_tracker` in every process that runs sequences.
         workers: processes running sequences in parallel (1 = in this process).
         skip_bad: report and skip sequences whose frames cannot be read (instead of stopping).
         seed: random seed set before each sequence (OpenCV, numpy, torch).
-        tracker_factory: optional zero-argument callable building the tracker instead of ``tracker`` by name
+        tracker_factory: optional zero-argument callable building the tracker instead of ``tracker``
             (for trackers outside :mod:`tracker.factory`); must be picklable (a module-level function) when
             ``workers > 1`` or on Ray.
         through_link: also run each sequence through the follow loop, the MAVLink link and a mocked autopilot
@@ -66,9 +65,7 @@ class BenchmarkConfig:
             ``ray://HOST:10001``, ``HOST:6379``, or ``local`` for a new local instance); ``None``: this machine.
     """
 
-    tracker: str = "sglatrack"
-    checkpoint: Optional[str] = None
-    tracker_config: Optional[SGLATrackConfig] = None
+    tracker: TrackerSpec = field(default_factory=TrackerSpec)
     workers: int = 1
     skip_bad: bool = False
     seed: int = 0
@@ -134,15 +131,14 @@ _TRACKER_CACHE: dict[tuple, Tracker] = {}
 
 def _tracker_for(config: BenchmarkConfig) -> Tracker:
     """One tracker per process and configuration (``initialize`` resets its state for each sequence)."""
-    from tracker.factory import create_tracker
+    from tracker.factory import build_tracker
 
-    key = (config.tracker, config.checkpoint, repr(config.tracker_config), config.tracker_factory)
+    key = (config.tracker, config.tracker_factory)
     if key not in _TRACKER_CACHE:
         if config.tracker_factory is not None:
             _TRACKER_CACHE[key] = config.tracker_factory()
         else:
-            _TRACKER_CACHE[key] = create_tracker(config.tracker, checkpoint=config.checkpoint,
-                                                 config=config.tracker_config)
+            _TRACKER_CACHE[key] = build_tracker(config.tracker)
     return _TRACKER_CACHE[key]
 
 
@@ -215,7 +211,7 @@ def compute_sequence(sequence: Sequence, config: BenchmarkConfig) -> SequenceOut
         else:
             with tempfile.TemporaryDirectory(prefix="sglafollow-link-") as tmp:
                 record = Path(tmp) / "record.jsonl"
-                boxes, times, scores, control = track_through_link(sequence, tracker, config.tracker, record,
+                boxes, times, scores, control = track_through_link(sequence, tracker, config.tracker.name, record,
                                                                    config.through_link)
                 record_text = record.read_text(encoding="utf-8")
     except (DatasetError, TrackerInputError) as exc:

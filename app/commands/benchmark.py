@@ -15,23 +15,16 @@ import math
 import sys
 from pathlib import Path
 
-from app.commands.backend_option import add_backend_options
 from app.commands.dataset_options import add_dataset_arguments, dataset_options, load_from_args, output_report
+from app.commands.tracker_options import add_tracker_options, tracker_spec
 from app.errors import UserError
-from tracker.factory import TRACKER_NAMES
-from tracker.models import INFERENCE_MODES
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("benchmark", help="run a tracker over a benchmark dataset, evaluate it and report FPS",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_dataset_arguments(p)
-    p.add_argument("--tracker", default="sglatrack", choices=TRACKER_NAMES, help="tracker (default: sglatrack)")
-    p.add_argument("--checkpoint", metavar="CKPT", help="SGLATrack checkpoint (official {'net': ...} format)")
-    p.add_argument("--variant", default="deit", choices=("deit", "vit", "eva"), help="SGLATrack variant")
-    p.add_argument("--mode", default="direct", choices=INFERENCE_MODES, help="SGLATrack inference mode")
-    p.add_argument("--device", default="cpu", help="cpu (default) or cuda")
-    add_backend_options(p)
+    add_tracker_options(p)
     p.add_argument("--out", required=True, metavar="DIR", help="result folder (resumable)")
     p.add_argument("--workers", type=int, default=1, metavar="N", help="parallel processes (default 1)")
     p.add_argument("--ray-address", metavar="ADDRESS",
@@ -65,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
     from sim_replay.evaluation.report import evaluate_results
     from sim_replay.link_replay import format_control_table
     from sim_replay.ray_cluster import require_ray
-    from tracker.sglatrack import SGLATrackConfig
+    from tracker.factory import build_tracker
 
     if args.workers < 1:
         raise UserError(f"--workers must be at least 1, got {args.workers}")
@@ -73,25 +66,13 @@ def run(args: argparse.Namespace) -> int:
         if args.workers != 1:
             raise UserError("--workers and --ray-address exclude each other (Ray schedules the sequences itself)")
         require_ray()
-    checkpoint = args.checkpoint
-    if args.tracker == "sglatrack":
-        from tracker.factory import create_tracker
-        from tracker.weights import project_weights
-
-        if checkpoint is None and project_weights() is not None and args.variant == "deit":
-            checkpoint = str(project_weights())
-            print("sglatrack: using the project's weights (trained on synthetic aerial scenes only)", file=sys.stderr)
-        # Fail before any data is read or rendered: a missing or wrong checkpoint is a user error.
-        create_tracker("sglatrack", checkpoint=checkpoint,
-                       config=SGLATrackConfig(variant=args.variant, mode=args.mode, device=args.device,
-                                              backend=args.backend, threads=args.threads))
+    spec = tracker_spec(args)
+    if spec.note:
+        print(spec.note, file=sys.stderr)
+    build_tracker(spec)  # fail before any data is read or rendered: a missing or wrong model is a user error
     link = _link_config(args)
     dataset = load_from_args(args)
-    config = BenchmarkConfig(tracker=args.tracker, checkpoint=checkpoint,
-                             tracker_config=SGLATrackConfig(variant=args.variant, mode=args.mode,
-                                                            device=args.device, backend=args.backend,
-                                                            threads=args.threads),
-                             workers=args.workers, skip_bad=args.skip_bad, through_link=link,
+    config = BenchmarkConfig(tracker=spec, workers=args.workers, skip_bad=args.skip_bad, through_link=link,
                              ray_address=args.ray_address)
     out = Path(args.out)
     check_dataset_identity(out, {"format": args.dataset, "options": dataset_options(args)})
@@ -109,9 +90,9 @@ def run(args: argparse.Namespace) -> int:
     if not finished:
         raise UserError("no sequence could be run (all failed); see the messages above")
     dataset.sequences = [s for s in dataset.sequences if s.name in set(finished)]
-    report = evaluate_results(dataset, {args.tracker: out}, policy=args.invalid_gt)
+    report = evaluate_results(dataset, {spec.name: out}, policy=args.invalid_gt)
     fps = summary.fps
-    print(f"{args.tracker}: {len(finished)} sequences, {sum(r.tracked_frames for r in summary.finished)} frames "
+    print(f"{spec.name}: {len(finished)} sequences, {sum(r.tracked_frames for r in summary.finished)} frames "
           f"tracked, {fps:.1f} FPS (tracker time only, frames 1..N-1)", file=sys.stderr)
     extra = {"fps": fps if math.isfinite(fps) else None,
              "runs": [{"sequence": r.name, "status": r.status, "num_frames": r.num_frames,

@@ -6,13 +6,14 @@ import json
 
 from tracker.complexity import count_complexity
 from tracker.models import get_variant
+from tracker.names import VARIANT_NAMES
 
 PAPER = {"deit": (5.81, 1.68, 7.98, 2.39), "vit": (5.81, 1.68, 7.98, 2.39), "eva": (4.15, 1.20, 5.76, 1.73)}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("model-info", help="parameters and MACs of the layer-adaptive and full-depth model")
-    p.add_argument("--variant", default="deit", choices=("deit", "vit", "eva"))
+    p.add_argument("--variant", default="deit", choices=VARIANT_NAMES)
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=run)
 

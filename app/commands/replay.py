@@ -18,8 +18,7 @@ import time
 from pathlib import Path
 
 from app.commands.control_options import load_control_config, simulation_base_config
-from app.commands.backend_option import add_backend_options
-from app.commands.tracker_options import add_tracker_arguments, make_tracker
+from app.commands.tracker_options import add_tracker_options, tracker_spec
 from app.errors import UserError
 
 # The command line is the composition root: only here may `app` reach into `sim_replay` (lazily, inside
@@ -37,8 +36,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--connect", metavar="URL",
                    help="fly a running SITL or mock at this pymavlink URL instead of starting the mock "
                         "(simulation only: replay sets the follow mode, arms and takes off that vehicle)")
-    add_tracker_arguments(p)
-    add_backend_options(p)
+    add_tracker_options(p)
     p.add_argument("--config", metavar="FILE", help="control configuration (TOML/YAML, see `sglafollow config`)")
     p.add_argument("--out", metavar="DIR", help="output folder (default results/replay/<scenario>)")
     p.add_argument("--seed", type=int, help="seed for textures, sprites and noise (default: the scenario's)")
@@ -77,7 +75,10 @@ def _fly(args: argparse.Namespace, scenario) -> int:
 
     # Replay's defaults: a gimbal and a height are known, so the distance is estimated from the ground plane.
     control = control_for_scenario(simulation_base_config(args.config), scenario)
-    tracker, tracker_name, note = make_tracker(args)
+    from tracker.factory import build_tracker
+
+    spec = tracker_spec(args)
+    tracker, tracker_name, note = build_tracker(spec), spec.name, spec.note
     out = Path(args.out or Path("results") / "replay" / scenario.name)
     out.mkdir(parents=True, exist_ok=True)
     record = out / "record.jsonl"

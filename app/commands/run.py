@@ -18,7 +18,7 @@ import sys
 import threading
 from typing import Optional
 
-from app.commands.backend_option import add_backend_options
+from app.commands.tracker_options import add_tracker_options, tracker_spec
 from app.errors import UserError
 
 
@@ -29,16 +29,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="autopilot connection (pymavlink URL: udpin:HOST:PORT, udpout:, tcp:, /dev/ttyX,BAUD)")
     p.add_argument("--source", required=True, metavar="SRC",
                    help="camera: device index, video file, rtsp:// URL, GStreamer pipeline, image folder/pattern")
-    p.add_argument("--checkpoint", metavar="CKPT", help="SGLATrack checkpoint")
-    p.add_argument("--tracker", choices=("sglatrack", "mil", "kcf", "csrt"), default=None,
-                   help="tracker (default: sglatrack with --checkpoint, else the project's weights)")
     p.add_argument("--config", metavar="FILE", help="control configuration (TOML/YAML, see `sglafollow config`)")
     p.add_argument("--init-box", metavar="X,Y,W,H", help="target box in the first frame (pixels)")
     p.add_argument("--record", metavar="FILE", help="write the flight record (JSON lines)")
     p.add_argument("--video", metavar="FILE", help="write the annotated video")
     p.add_argument("--fps", type=float, default=30.0, help="frame rate of image sequences (default 30)")
-    p.add_argument("--device", default="cpu", help="tracker device: cpu (default) or cuda")
-    add_backend_options(p)
+    add_tracker_options(p)
     p.add_argument("--max-frames", type=int, metavar="N", help="stop after N frames")
     p.add_argument("--gcs-sysid", type=int, action="append", metavar="ID",
                    help="ground-station system id allowed to send tracking commands (repeatable; default 255, 245)")
@@ -60,8 +56,7 @@ def run(args: argparse.Namespace) -> int:
     from control.config_io import config_to_dict, load_config
     from control.errors import ConfigError
     from control.follow import Follower
-    from tracker.factory import create_tracker
-    from tracker.sglatrack import SGLATrackConfig
+    from tracker.factory import build_tracker
 
     init_box = parse_box(args.init_box) if args.init_box else None
     if args.max_frames is not None and args.max_frames < 1:
@@ -70,18 +65,11 @@ def run(args: argparse.Namespace) -> int:
         control = load_config(args.config) if args.config else ControlConfig()
     except ConfigError as exc:
         raise UserError(str(exc)) from None
-    tracker_name = args.tracker or "sglatrack"
-    checkpoint = args.checkpoint
-    if tracker_name == "sglatrack" and checkpoint is None:
-        from tracker.weights import project_weights
-
-        if project_weights() is not None:
-            checkpoint = str(project_weights())
-            logging.getLogger("sglafollow").warning(
-                "no --checkpoint: using the project's SGLATrack weights, trained on synthetic aerial scenes only; "
-                "for real flights pass the official checkpoint")
-    tracker = create_tracker(tracker_name, checkpoint=checkpoint,
-                             config=SGLATrackConfig(device=args.device, backend=args.backend, threads=args.threads))
+    spec = tracker_spec(args)
+    if spec.note:
+        logging.getLogger("sglafollow").warning(spec.note)
+    tracker = build_tracker(spec)
+    tracker_name = spec.name
     source = open_live_source(args.source, fps=args.fps)
     extra = {}
     if args.gcs_sysid:

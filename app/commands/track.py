@@ -14,12 +14,9 @@ from typing import Optional
 
 import numpy as np
 
-from app.commands.backend_option import add_backend_options
+from app.commands.tracker_options import add_tracker_options, tracker_spec
 from app.errors import UserError
 from app.frame_sources import open_source
-from tracker.factory import TRACKER_NAMES, create_tracker
-from tracker.models import INFERENCE_MODES
-from tracker.sglatrack import SGLATrackConfig
 
 DEMO_DIR = Path("results/demo")
 
@@ -43,12 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--input", metavar="SRC", help="video file, image directory, glob or printf pattern")
     p.add_argument("--init-box", metavar="X,Y,W,H", help="target box in the first frame (pixels, top-left + size)")
-    p.add_argument("--checkpoint", metavar="CKPT", help="SGLATrack checkpoint (official {'net': ...} format)")
-    p.add_argument("--tracker", default="sglatrack", choices=TRACKER_NAMES, help="tracker (default: sglatrack)")
-    p.add_argument("--variant", default="deit", choices=("deit", "vit", "eva"), help="SGLATrack variant")
-    p.add_argument("--mode", default="direct", choices=INFERENCE_MODES, help="SGLATrack inference mode")
-    p.add_argument("--device", default="cpu", help="cpu (default) or cuda")
-    add_backend_options(p)
+    add_tracker_options(p)
     p.add_argument("--output", metavar="FILE", help="result file (default: results/<input>_<tracker>.txt)")
     p.add_argument("--video", metavar="OUT.mp4", help="write the annotated frames to this video")
     p.add_argument("--fps", type=float, default=30.0, help="frame rate of image sequences (default 30)")
@@ -78,6 +70,9 @@ def _progress(i: int, total: Optional[int], fps: float) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from tracker.factory import build_tracker
+
+    spec = tracker_spec(args)
     gt = None
     if args.demo:
         if args.input:
@@ -85,27 +80,19 @@ def run(args: argparse.Namespace) -> int:
         clip = _render_demo_clip(DEMO_DIR / "demo_input.mp4")
         src, gt = str(clip.video_path), clip.gt_boxes
         init_box = parse_box(args.init_box) if args.init_box else clip.init_box
-        output = Path(args.output or DEMO_DIR / f"track_{args.tracker}.txt")
-        video = args.video or str(DEMO_DIR / f"track_{args.tracker}.mp4")
+        output = Path(args.output or DEMO_DIR / f"track_{spec.name}.txt")
+        video = args.video or str(DEMO_DIR / f"track_{spec.name}.mp4")
         print(f"demo clip: {src} ({len(gt)} frames, init box {init_box})", file=sys.stderr)
     else:
         if not args.input or not args.init_box:
             raise UserError("track needs --input SRC and --init-box X,Y,W,H (or --demo)")
         src, init_box = args.input, parse_box(args.init_box)
-        output = Path(args.output or Path("results") / f"{Path(src.rstrip('/')).stem or 'input'}_{args.tracker}.txt")
+        output = Path(args.output or Path("results") / f"{Path(src.rstrip('/')).stem or 'input'}_{spec.name}.txt")
         video = args.video
     source = open_source(src, fps=args.fps)
-    config = SGLATrackConfig(variant=args.variant, mode=args.mode, device=args.device,
-                                   backend=args.backend, threads=args.threads)
-    checkpoint = args.checkpoint
-    if args.tracker == "sglatrack" and checkpoint is None and args.variant == "deit":
-        from tracker.weights import project_weights
-
-        if project_weights() is not None:
-            checkpoint = str(project_weights())
-            print("using the project's SGLATrack weights (trained on synthetic aerial scenes only; for real "
-                  "footage pass the official checkpoint with --checkpoint)", file=sys.stderr)
-    tracker = create_tracker(args.tracker, checkpoint=checkpoint, config=config)
+    if spec.note:
+        print(spec.note, file=sys.stderr)
+    tracker = build_tracker(spec)
     return _track_source(source, tracker, init_box, output, video, gt, quiet=args.quiet)
 
 

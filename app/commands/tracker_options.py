@@ -1,58 +1,57 @@
-"""Tracker options shared by ``sglafollow replay`` and ``sglafollow tune`` (not a subcommand).
+"""The tracker options of every command that selects a tracker (``track``, ``benchmark``, ``replay``, ``run``,
+``tune``), and the one function that turns them into a :class:`tracker.spec.TrackerSpec` (not a subcommand).
 
-Both fly the same tracker by default: SGLATrack with ``--checkpoint``, else SGLATrack with the project's
-shipped weights, else the best classical tracker that needs no weights.
+Adding a tracker option means editing this module (and the spec it fills). Registering the options imports
+neither torch nor OpenCV, so commands start fast; the defaults come from
+:class:`tracker.sglatrack_config.SGLATrackConfig` and the default-weights rule from
+:func:`tracker.spec.choose_tracker`.
 """
 from __future__ import annotations
 
 import argparse
-from dataclasses import dataclass
-from typing import Any, Optional
 
-TRACKER_CHOICES = ("sglatrack", "mil", "kcf", "csrt")
+from tracker.names import BACKEND_NAMES, INFERENCE_MODES, TRACKER_NAMES, VARIANT_NAMES
+from tracker.sglatrack_config import SGLATrackConfig
+from tracker.spec import TrackerSpec, choose_tracker
 
-
-def add_tracker_arguments(p: argparse.ArgumentParser) -> None:
-    """``--tracker`` and ``--checkpoint``."""
-    p.add_argument("--tracker", choices=TRACKER_CHOICES,
-                   help="tracker (default: sglatrack with --checkpoint, else the best one needing no weights)")
-    p.add_argument("--checkpoint", metavar="CKPT", help="SGLATrack checkpoint")
+_DEFAULTS = SGLATrackConfig()
 
 
-@dataclass(frozen=True)
-class TrackerChoice:
-    """The tracker a command flies: its factory name, its weights file (SGLATrack) and a note for the user."""
+def add_tracker_options(p: argparse.ArgumentParser) -> None:
+    """``--tracker``, ``--checkpoint``, ``--nano-models`` and SGLATrack's ``--variant``, ``--mode``,
+    ``--fixed-block``, ``--saturation-threshold``, ``--device``, ``--backend``, ``--threads``."""
+    g = p.add_argument_group("tracker", "which tracker and its options (see docs/tracker.md)")
+    g.add_argument("--tracker", choices=TRACKER_NAMES, default=None,
+                   help="tracker (default: sglatrack with --checkpoint; nano with --nano-models; else sglatrack "
+                        "with the project's weights; else the best classical tracker)")
+    g.add_argument("--checkpoint", metavar="CKPT",
+                   help="SGLATrack weights file (official {'net': ...} format; default: the project's weights, "
+                        "trained on synthetic aerial scenes only)")
+    g.add_argument("--nano-models", metavar="DIR",
+                   help="folder with NanoTrack's nanotrack_backbone_sim.onnx and nanotrack_head_sim.onnx (for "
+                        "--tracker nano; not shipped)")
+    g.add_argument("--variant", default=_DEFAULTS.variant, choices=VARIANT_NAMES,
+                   help=f"SGLATrack variant (default {_DEFAULTS.variant}; the project's weights are deit)")
+    g.add_argument("--mode", default=_DEFAULTS.mode, choices=INFERENCE_MODES,
+                   help=f"SGLATrack inference mode (default {_DEFAULTS.mode}: block 6 + the selection module)")
+    g.add_argument("--fixed-block", type=int, default=_DEFAULTS.fixed_block, metavar="N",
+                   help=f"SGLATrack --mode fixed: the one later block run (6..11, default {_DEFAULTS.fixed_block})")
+    g.add_argument("--saturation-threshold", type=float, default=_DEFAULTS.saturation_threshold, metavar="MU",
+                   help="SGLATrack --mode adaptive: cosine-similarity threshold (0..1, default "
+                        f"{_DEFAULTS.saturation_threshold})")
+    g.add_argument("--device", default=_DEFAULTS.device, help="SGLATrack device: cpu (default) or cuda")
+    g.add_argument("--backend", default=_DEFAULTS.backend, choices=BACKEND_NAMES,
+                   help="SGLATrack inference backend (default auto: the fastest this machine runs for the mode; "
+                        "eager = the bit-exact float32 reference; see docs/tracker.md)")
+    g.add_argument("--threads", type=int, metavar="N",
+                   help="CPU threads of the OpenVINO / ONNX Runtime backends (default: torch's, i.e. all cores "
+                        "or OMP_NUM_THREADS)")
 
-    name: str
-    checkpoint: Optional[str]
-    note: str
 
-
-def choose_tracker(args: argparse.Namespace) -> TrackerChoice:
-    """The tracker named by ``--tracker`` / ``--checkpoint``, with the defaults described in the module doc."""
-    from tracker.classical import available_classical_trackers
-    from tracker.weights import project_weights
-
-    name = args.tracker or ("sglatrack" if args.checkpoint else None)
-    note = ""
-    checkpoint = args.checkpoint
-    if name in (None, "sglatrack") and checkpoint is None and project_weights() is not None:
-        name, checkpoint = "sglatrack", str(project_weights())
-        note = "tracker: SGLATrack-DeiT* with the project's weights (trained on synthetic aerial scenes)"
-    if name is None:
-        have = available_classical_trackers()
-        name = next(n for n in ("csrt", "kcf", "mil") if n in have)
-        note = (f"tracker: {name.upper()} (classical), because no SGLATrack checkpoint was given; "
-                "pass --checkpoint CKPT to fly the SGLATrack core")
-    return TrackerChoice(name, checkpoint, note)
-
-
-def make_tracker(args: argparse.Namespace) -> tuple[Any, str, str]:
-    """``(tracker, name, note)`` for the arguments (:func:`choose_tracker`); a bad checkpoint raises a
-    :class:`tracker.errors.TrackerError` (the command line prints it)."""
-    from tracker.factory import create_tracker
-    from tracker.sglatrack import SGLATrackConfig
-
-    choice = choose_tracker(args)
-    config = SGLATrackConfig(backend=getattr(args, "backend", "auto"), threads=getattr(args, "threads", None))
-    return create_tracker(choice.name, checkpoint=choice.checkpoint, config=config), choice.name, choice.note
+def tracker_spec(args: argparse.Namespace) -> TrackerSpec:
+    """The tracker the options name (:func:`tracker.spec.choose_tracker` takes the defaults). Raises
+    :class:`tracker.errors.TrackerError` (the command line prints it, exit 2) for inconsistent options."""
+    config = SGLATrackConfig(variant=args.variant, mode=args.mode, fixed_block=args.fixed_block,
+                             saturation_threshold=args.saturation_threshold, device=args.device,
+                             backend=args.backend, threads=args.threads)
+    return choose_tracker(args.tracker, args.checkpoint, args.nano_models, config)

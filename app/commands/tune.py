@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, Optional
 
 from app.commands.control_options import load_control_config, simulation_base_config
-from app.commands.tracker_options import add_tracker_arguments, choose_tracker
+from app.commands.tracker_options import add_tracker_options, tracker_spec
 from app.errors import UserError
 
 #: Held-out scenarios of the comparison when --holdout is not given: the first two not tuned on.
@@ -51,7 +51,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="held-out scenarios (offline: records) of the base-vs-tuned comparison; 'none' skips it "
                         "(default: two built-in scenarios not tuned on; offline: the tuned records)")
     p.add_argument("--duration", type=float, metavar="S", help="cap every flight at S simulated seconds")
-    add_tracker_arguments(p)
+    add_tracker_options(p)
     p.add_argument("--workers", type=int, metavar="N",
                    help="parallel trial processes on this machine (default: the CPU cores, at most 8)")
     p.add_argument("--ray-address", metavar="ADDRESS",
@@ -144,22 +144,22 @@ def _check_base(base: Any, space: Any, source: str) -> None:
 def _closed_loop(args: argparse.Namespace) -> tuple[Any, Any, Any, str, list[str]]:
     from sim_replay.tuning.flights import PERSONALITIES, ClosedLoopSetup
     from sim_replay.tuning.metrics import CLOSED_LOOP_METRICS
-    from tracker.factory import create_tracker
+    from tracker.factory import build_tracker
 
     scenarios = _scenarios(_split(args.scenarios), "--scenarios")
     space, objective = _space_and_objective(args, False, CLOSED_LOOP_METRICS)
     base = simulation_base_config(args.base_config)
     _check_base(base, space, args.base_config or "the default configuration")
     held = None if [n.lower() for n in _split(args.holdout)] == ["none"] else _holdout_scenarios(args, scenarios)
-    choice = choose_tracker(args)
-    create_tracker(choice.name, checkpoint=choice.checkpoint)  # a bad checkpoint fails here, before any trial
+    spec = tracker_spec(args)
+    build_tracker(spec)  # a bad checkpoint or model folder fails here, before any trial
     personalities = PERSONALITIES if args.personality == "both" else (args.personality,)
 
     def setup_for(flown: tuple[Any, ...]) -> ClosedLoopSetup:
-        return ClosedLoopSetup(flown, personalities, choice.name, choice.checkpoint, base, objective,
+        return ClosedLoopSetup(flown, personalities, spec, base, objective,
                                duration_s=args.duration, speedup=args.speedup)
 
-    notes = [choice.note] if choice.note else []
+    notes = [spec.note] if spec.note else []
     if held is None:
         return setup_for(scenarios), space, None, "", notes
     return setup_for(scenarios), space, setup_for(held), "held-out scenarios " + ", ".join(s.name for s in held), notes

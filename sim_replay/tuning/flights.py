@@ -26,20 +26,20 @@ from sim_replay.tuning.objective import Objective
 from sim_replay.tuning.space import apply_values
 from sim_replay.tuning.trial import Checkpoints, FlightScore, Reporter, TrialOutcome, outcome, score_flight
 from tracker.interface import Tracker
+from tracker.spec import TrackerSpec
 
 PERSONALITIES = ("ardupilot", "px4")
 
-_TRACKERS: dict[tuple[str, Optional[str]], Tracker] = {}
+_TRACKERS: dict[TrackerSpec, Tracker] = {}
 
 
-def cached_tracker(name: str, checkpoint: Optional[str]) -> Tracker:
-    """One tracker per process and (name, checkpoint): a flight's target selection re-initialises it."""
-    from tracker.factory import create_tracker
+def cached_tracker(spec: TrackerSpec) -> Tracker:
+    """One tracker per process and spec: a flight's target selection re-initialises it."""
+    from tracker.factory import build_tracker
 
-    key = (name, checkpoint)
-    if key not in _TRACKERS:
-        _TRACKERS[key] = create_tracker(name, checkpoint=checkpoint)
-    return _TRACKERS[key]
+    if spec not in _TRACKERS:
+        _TRACKERS[spec] = build_tracker(spec)
+    return _TRACKERS[spec]
 
 
 def read_flight(record_path: Path, desired_distance_m: float) -> FlightReport:
@@ -56,7 +56,7 @@ class ClosedLoopSetup:
     Attributes:
         scenarios: the scenarios flown, each with its own fixed seed.
         personalities: mocked autopilots (``ardupilot``, ``px4``); every scenario flies with each.
-        tracker, checkpoint: the tracker (:func:`tracker.factory.create_tracker` name) and its weights file.
+        tracker: the tracker flown (:class:`tracker.spec.TrackerSpec`, built once per process).
         base: the configuration the trial's values are applied to.
         objective: scoring and pruning.
         duration_s: flight length cap in simulated seconds (None: each scenario's whole duration).
@@ -65,8 +65,7 @@ class ClosedLoopSetup:
 
     scenarios: tuple[Scenario, ...]
     personalities: tuple[str, ...]
-    tracker: str
-    checkpoint: Optional[str]
+    tracker: TrackerSpec
     base: ControlConfig
     objective: Objective
     duration_s: Optional[float] = None
@@ -90,14 +89,14 @@ class ClosedLoopSetup:
     def describe(self) -> dict[str, Any]:
         """The settings that make two studies comparable (stored with the study, checked on resume)."""
         return {"kind": "closed_loop", "scenarios": [[s.name, s.seed] for s in self.scenarios],
-                "personalities": list(self.personalities), "tracker": self.tracker, "checkpoint": self.checkpoint,
+                "personalities": list(self.personalities), **self.tracker.describe(),
                 "duration_s": self.duration_s, "objective": self.objective.to_dict()}
 
     def evaluate(self, values: Mapping[str, Any], report: Optional[Reporter] = None) -> TrialOutcome:
         """Fly every flight with ``base`` + ``values``; see :func:`sim_replay.tuning.trial.run_trial`."""
         started = time.monotonic()
         control = apply_values(self.base, values, "trial configuration")
-        tracker = cached_tracker(self.tracker, self.checkpoint)
+        tracker = cached_tracker(self.tracker)
         flights = self.flights()
         checkpoints = Checkpoints(len(flights), self.objective.pruning.checkpoints_per_flight, report)
         scores: list[FlightScore] = []
@@ -121,7 +120,7 @@ class ClosedLoopSetup:
                 partial = score_flight(self.objective, self.metrics, name, read_flight(record, desired))
                 checkpoints.send(step, partial.score)
 
-        fly(scenario, tracker, self.tracker, flight_control,
+        fly(scenario, tracker, self.tracker.name, flight_control,
             FlightOptions(personality=personality, speedup=self.speedup, duration_s=self.duration_s,
                           record_path=record, on_frame=on_frame))
         return score_flight(self.objective, self.metrics, name, read_flight(record, desired))

@@ -66,7 +66,7 @@ def test_sglatrack_without_checkpoint_or_missing_checkpoint(tmp_path, capsys):
         assert "needs a checkpoint" in capsys.readouterr().err
     else:  # the shipped weights are the default, and the user is told what they are
         assert main(base + ["--quiet"]) == 0
-        assert "project's SGLATrack weights" in capsys.readouterr().err
+        assert "project's weights" in capsys.readouterr().err
     assert main(base + ["--checkpoint", str(tmp_path / "none.pth")]) == 2
     assert "checkpoint not found" in capsys.readouterr().err
 
@@ -161,3 +161,23 @@ def test_real_footage_smoke(media_dir, tmp_path):
     boxes = _read_boxes(out)
     assert boxes.shape == (30, 4) and np.all(np.isfinite(boxes))
     assert boxes[0, 0] - boxes[-1, 0] > 30  # followed the pedestrian leftwards, not stuck on the background
+
+
+def test_track_with_nano_on_real_footage(media_dir, nano_models_dir, tmp_path, capsys):
+    """``track --tracker nano --nano-models DIR`` on the first 21 frames of vtest.avi written as JPEGs: the
+    pedestrian walking left from the right edge crosses about 200 px, and the box goes with it."""
+    cap = cv2.VideoCapture(str(media_dir / "vtest.avi"))
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    for i in range(21):
+        ok, f = cap.read()
+        assert ok
+        cv2.imwrite(str(frames / f"{i:04d}.jpg"), f)
+    cap.release()
+    out = tmp_path / "nano.txt"
+    assert main(["track", "--input", str(frames), "--init-box", "640,240,45,82", "--tracker", "nano",
+                 "--nano-models", str(nano_models_dir), "--output", str(out), "--quiet"]) == 0
+    boxes = _read_boxes(out)
+    assert boxes.shape == (21, 4)
+    assert boxes[0, 0] - boxes[-1, 0] > 150 and abs(boxes[-1, 1] - boxes[0, 1]) < 30
+    assert "FPS tracker only" in capsys.readouterr().err

@@ -12,6 +12,7 @@ from sim_replay.benchmark import BenchmarkConfig, run_benchmark
 from sim_replay.datasets import DatasetError, load_dataset
 from sim_replay.evaluation.results_io import read_result_boxes, read_values
 from tracker.interface import Tracker, TrackResult
+from tracker.spec import TrackerSpec
 
 
 class TemplateMatchTracker(Tracker):
@@ -62,7 +63,7 @@ def test_runs_writes_results_and_evaluates(otb_root, tmp_path, capsys):
 def test_resume_skips_complete_and_redoes_partial(otb_root, tmp_path):
     out = tmp_path / "out"
     ds = load_dataset("otb", otb_root)
-    cfg = BenchmarkConfig(tracker="mil")
+    cfg = BenchmarkConfig(tracker=TrackerSpec("mil"))
     run_benchmark(ds, out, cfg)
     reference = (out / "Car.txt").read_text()
     # a complete result (sentinel content) must be kept; a partial one must be redone
@@ -96,9 +97,9 @@ def test_unreadable_frame_stops_or_is_skipped(otb_root, tmp_path, capsys):
     (otb_root / "Car" / "img" / "0004.jpg").write_bytes(b"\x00garbage")
     ds = load_dataset("otb", otb_root)
     with pytest.raises(DatasetError, match=r"Car: cannot read image .*0004\.jpg"):
-        run_benchmark(ds, tmp_path / "a", BenchmarkConfig(tracker="mil"))
+        run_benchmark(ds, tmp_path / "a", BenchmarkConfig(tracker=TrackerSpec("mil")))
     with pytest.raises(DatasetError, match=r"Car: cannot read image"):
-        run_benchmark(ds, tmp_path / "p", BenchmarkConfig(tracker="mil", workers=2))
+        run_benchmark(ds, tmp_path / "p", BenchmarkConfig(tracker=TrackerSpec("mil"), workers=2))
     out = tmp_path / "b"
     assert main(["benchmark", "--dataset", "otb", "--root", str(otb_root), "--tracker", "mil", "--out", str(out),
                  "--skip-bad", "--workers", "2"]) == 0
@@ -120,3 +121,16 @@ def test_sequence_selection_and_user_errors(otb_root, tmp_path, capsys):
     assert main(["benchmark", "--dataset", "otb", "--root", str(otb_root), "--tracker", "mil", "--out", str(out),
                  "--workers", "0"]) == 2
     assert "--workers must be at least 1" in capsys.readouterr().err
+
+
+def test_benchmark_with_nano(otb_root, nano_models_dir, tmp_path, capsys):
+    """``benchmark --tracker nano`` (the spec travels into BenchmarkConfig, two worker processes build it)."""
+    out = tmp_path / "nano"
+    assert main(["benchmark", "--dataset", "otb", "--root", str(otb_root), "--tracker", "nano", "--nano-models",
+                 str(nano_models_dir), "--workers", "2", "--out", str(out), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert [r["status"] for r in data["runs"]] == ["done"] * 3
+    assert data["trackers"][0]["name"] == "nano"
+    assert data["trackers"][0]["overall"]["precision_20px"] > 0.8
+    scores = read_values(out / "Basket_score.txt")
+    assert ((scores >= 0) & (scores <= 1)).all() and len(set(scores[1:].round(6))) > 1  # the tracker's own score

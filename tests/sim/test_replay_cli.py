@@ -37,6 +37,16 @@ def test_replay_writes_the_report_folder(tmp_path, capsys):
     assert img is not None and img.shape[0] > 200
 
 
+def test_replay_flies_with_nano(tmp_path, capsys, nano_models_dir):
+    out = tmp_path / "nano"
+    assert main(["replay", "--scenario", "straight_road", "--duration", "3", "--tracker", "nano", "--nano-models",
+                 str(nano_models_dir), "--out", str(out), "--quiet", "--no-video"]) == 0
+    assert read_record(out / "record.jsonl").header["tracker"] == "nano"
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["target_in_frame_ratio"] > 0.9
+    assert "nano" in capsys.readouterr().out
+
+
 def test_replay_of_a_record_with_the_same_and_other_gains(tmp_path, capsys):
     out = tmp_path / "flight"
     assert main(["replay", "--scenario", "straight_road", "--duration", "3", "--out", str(out), "--quiet",

@@ -18,6 +18,7 @@ from control.config_io import load_config
 from sim_replay.mock_autopilot import MockAutopilot, MockConfig
 from sim_replay.synthetic.open_loop import render_sequence
 from sim_replay.synthetic.scenario import load_scenario
+from tracker.spec import TrackerSpec
 from tune_helpers import POOR_CONFIG, SMALL_SPACE, trial_rows, write
 
 
@@ -179,7 +180,7 @@ def test_a_clearly_bad_trial_is_pruned_early_in_its_flight(tmp_path, scenario_fi
                                                       "[gimbal.pid.kp]\nlow = 0.0\nhigh = 8.0\n"))
     objective = load_objective(write(tmp_path / "objective.toml", "[pruning]\nstartup_trials = 1\n"
                                                                   "warmup_checkpoints = 1\n"), CLOSED_LOOP_METRICS)
-    setup = ClosedLoopSetup((load_scenario(scenario_files[0]),), ("ardupilot",), "mil", None,
+    setup = ClosedLoopSetup((load_scenario(scenario_files[0]),), ("ardupilot",), TrackerSpec("mil"),
                             simulation_base_config(None), objective)
     options = StudyOptions(storage=f"sqlite:///{tmp_path / 'study.db'}", trials=2, workers=1)
     prepared = prepare_study(setup, space, options)
