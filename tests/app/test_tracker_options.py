@@ -131,3 +131,23 @@ def test_every_command_names_a_missing_nano_model_folder(command, tmp_path, caps
     assert main(command + ["--tracker", "nano", "--nano-models", str(tmp_path / "no_models")]) == 2
     err = capsys.readouterr().err
     assert f"model folder {tmp_path / 'no_models'} does not exist" in err and "Traceback" not in err
+
+
+def test_a_tuning_study_stores_the_whole_tracker_spec():
+    """Two studies that fly SGLATrack with different inference options are different studies (resuming one
+    with the other's options is refused by the stored-settings check)."""
+    from sim_replay.tuning.flights import ClosedLoopSetup
+
+    def describe(spec: TrackerSpec) -> dict:
+        return ClosedLoopSetup((), ("ardupilot",), spec, None, _NoObjective()).describe()  # type: ignore[arg-type]
+
+    a = describe(TrackerSpec("sglatrack", checkpoint="w.pth"))
+    b = describe(TrackerSpec("sglatrack", checkpoint="w.pth", sglatrack=SGLATrackConfig(mode="full")))
+    assert a["tracker"] == b["tracker"] == "sglatrack" and a["checkpoint"] == "w.pth"
+    assert a != b and b["sglatrack"]["mode"] == "full"
+    assert describe(TrackerSpec("nano", nano_models="d"))["nano_models"] == "d"
+
+
+class _NoObjective:
+    def to_dict(self) -> dict:
+        return {}
