@@ -61,9 +61,9 @@ def test_sglatrack_without_checkpoint_or_missing_checkpoint(tmp_path, capsys):
 
     clip = generate_demo_clip(tmp_path / "c.mp4", num_frames=3)
     base = ["track", "--input", str(clip.video_path), "--init-box", "10,10,20,20", "--output", str(tmp_path / "o")]
-    if project_weights() is None:
-        assert main(base) == 2
-        assert "needs a checkpoint" in capsys.readouterr().err
+    if project_weights() is None:  # no weights installed: the best classical tracker flies, and says so
+        assert main(base + ["--quiet"]) == 0
+        assert "(classical), because no SGLATrack checkpoint was given" in capsys.readouterr().err
     else:  # the shipped weights are the default, and the user is told what they are
         assert main(base + ["--quiet"]) == 0
         assert "project's weights" in capsys.readouterr().err
