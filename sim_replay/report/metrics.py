@@ -20,8 +20,9 @@ from sim_replay.report.episodes import Episodes, Reacquisitions, episodes, reacq
 from sim_replay.report.series import FlightSeries, flight_series
 from sim_replay.report.smoothness import Smoothness, smoothness
 from sim_replay.report.stats import finite, percentile_or_none
-from sim_replay.report.truth_metrics import (CentringError, DistanceError, TrackingAccuracy, centring_error,
-                                             distance_error, target_in_frame_ratio, tracking_accuracy)
+from sim_replay.report.truth_metrics import (CentringError, DistanceError, InFrameOfVisible, LostOutsideOcclusion,
+                                             TrackingAccuracy, centring_error, distance_error, lost_outside_occlusion,
+                                             target_in_frame_of_visible, target_in_frame_ratio, tracking_accuracy)
 
 METRICS_FILE = "metrics.json"
 
@@ -66,9 +67,11 @@ class FlightMetrics:
     tracking: Optional[TrackingAccuracy]
     tracking_filtered: Optional[TrackingAccuracy]
     target_in_frame_ratio: Optional[float]
+    target_in_frame_of_visible: Optional[InFrameOfVisible]
     centring_error: Optional[CentringError]
     distance_error: Optional[DistanceError]
     lost_episodes: Episodes
+    lost_outside_occlusion: Optional[LostOutsideOcclusion]
     coasting_episodes: Episodes
     reacquisitions: Reacquisitions
     smoothness: Smoothness
@@ -137,9 +140,11 @@ def compute_metrics(record: FlightRecord, series: Optional[FlightSeries] = None)
         tracking=keep("tracking", tracking_accuracy(series, series.tracker_box_xywh)),
         tracking_filtered=keep("tracking_filtered", tracking_accuracy(series, series.filtered_box_xywh)),
         target_in_frame_ratio=keep("target_in_frame_ratio", target_in_frame_ratio(series)),
+        target_in_frame_of_visible=keep("target_in_frame_of_visible", target_in_frame_of_visible(series)),
         centring_error=keep("centring_error", centring_error(series)),
         distance_error=keep("distance_error", distance_error(series, header)),
         lost_episodes=episodes(series, FollowState.LOST),
+        lost_outside_occlusion=keep("lost_outside_occlusion", lost_outside_occlusion(series)),
         coasting_episodes=episodes(series, FollowState.COASTING),
         reacquisitions=reacquisitions(series),
         smoothness=smooth,

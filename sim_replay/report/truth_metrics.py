@@ -1,5 +1,5 @@
 """Metrics that need the simulation's ground truth (``truth`` block per frame): tracking accuracy, target in
-frame, centring error and distance error. Each function returns ``(result, None)`` or ``(None, reason)``
+frame (of all and of the unoccluded time), centring error, distance error and lost episodes outside occlusions. Each function returns ``(result, None)`` or ``(None, reason)``
 when the record cannot give the metric (e.g. a real flight has no truth)."""
 from __future__ import annotations
 
@@ -11,10 +11,14 @@ import numpy as np
 from control.state_machine import FollowState
 from sim_replay.evaluation.ope import InvalidGTPolicy, evaluate_sequence
 from sim_replay.report.series import FlightSeries, box_centres_px, tracking_start_index
-from sim_replay.report.stats import mean_or_none, percentile_or_none
+from sim_replay.report.stats import mean_or_none, percentile_or_none, runs
 
 NO_TRUTH = "the record has no truth blocks (not a simulation)"
 NOT_STARTED = "tracking never started (no frame with an active tracker)"
+
+#: A target in the image with less than this visible fraction is "occluded" (at least 90 % hidden: the
+#: full-occlusion level of the synthetic dataset, ``sim_replay.datasets.synthetic.FULL_OCCLUSION_FRACTION``).
+OCCLUDED_MAX_VISIBLE_FRACTION = 0.1
 
 
 @dataclass(frozen=True)
@@ -67,6 +71,42 @@ class DistanceError:
     mean_m: float
     p95_m: float
     final_m: float
+    mean_fraction_of_desired: float
+
+
+@dataclass(frozen=True)
+class InFrameOfVisible:
+    """Target in frame over the frames in which it was not occluded (see :func:`occluded_mask`).
+
+    Attributes:
+        frames: frames counted (truth block, from the tracking start on, target not occluded).
+        in_frame_frames: of which the target was in frame (``visible_fraction > 0``).
+        occluded_frames: frames left out because the target was occluded.
+        ratio: ``in_frame_frames / frames`` (0..1).
+    """
+
+    frames: int
+    in_frame_frames: int
+    occluded_frames: int
+    ratio: float
+
+
+@dataclass(frozen=True)
+class LostOutsideOcclusion:
+    """Lost episodes (runs of state ``lost``) split by whether an occlusion explains them.
+
+    An episode counts as *after an occlusion* when the target was occluded (:func:`occluded_mask`) in one of
+    its frames or in the frames since the last ``following`` frame before it (the coasting that led to it).
+
+    Attributes:
+        total: lost episodes.
+        after_occlusion: of which after an occlusion.
+        outside_occlusion: the others (``total - after_occlusion``).
+    """
+
+    total: int
+    after_occlusion: int
+    outside_occlusion: int
 
 
 Result = tuple[Optional[Any], Optional[str]]
@@ -125,6 +165,52 @@ def in_frame_mask(series: FlightSeries) -> tuple[Optional[np.ndarray], Optional[
     return mask, visible, None
 
 
+def occluded_mask(series: FlightSeries) -> np.ndarray:
+    """(N,) bool: the target was occluded, i.e. the truth box is present (its projection reaches the image)
+    and either nothing of it is visible (``visible_fraction == 0``), or it lies wholly inside the image (the box
+    does not touch the border, so nothing is cut off by the image edge) with ``visible_fraction`` below
+    :data:`OCCLUDED_MAX_VISIBLE_FRACTION`. A target cut by the image border is never counted as occluded (its
+    small visible fraction may come from leaving the field of view)."""
+    w, h = series.image_size_px
+    box = series.truth_box_xywh
+    with np.errstate(invalid="ignore"):
+        has_box = np.isfinite(box).all(axis=1)
+        inside = (box[:, 0] > 0) & (box[:, 1] > 0) & (box[:, 0] + box[:, 2] < w) & (box[:, 1] + box[:, 3] < h)
+        vis = series.truth_visible_fraction
+        hidden = vis <= 0
+        mostly_hidden = inside & (vis < OCCLUDED_MAX_VISIBLE_FRACTION)
+    return has_box & np.isfinite(vis) & (hidden | mostly_hidden)
+
+
+def target_in_frame_of_visible(series: FlightSeries) -> Result:
+    """Target in frame over the unoccluded frames after tracking started (see :class:`InFrameOfVisible`)."""
+    denominator, numerator, reason = in_frame_mask(series)
+    if denominator is None:
+        return None, reason
+    occluded = denominator & occluded_mask(series)
+    counted = denominator & ~occluded
+    if not counted.any():
+        return None, "the target is occluded in every frame after tracking started"
+    n, k = int(counted.sum()), int((numerator & counted).sum())
+    return InFrameOfVisible(frames=n, in_frame_frames=k, occluded_frames=int(occluded.sum()), ratio=k / n), None
+
+
+def lost_outside_occlusion(series: FlightSeries) -> Result:
+    """Lost episodes with and without an occlusion that explains them (see :class:`LostOutsideOcclusion`)."""
+    if not series.has_truth.any():
+        return None, NO_TRUTH
+    occluded = occluded_mask(series)
+    following = series.states == FollowState.FOLLOWING.value
+    lost_runs = [(start, stop) for label, start, stop in runs(list(series.states)) if label == FollowState.LOST.value]
+    after = 0
+    for start, stop in lost_runs:
+        before = np.flatnonzero(following[:start])
+        lead_in = int(before[-1]) + 1 if before.size else 0
+        after += bool(occluded[lead_in:stop].any())
+    return LostOutsideOcclusion(total=len(lost_runs), after_occlusion=after,
+                                outside_occlusion=len(lost_runs) - after), None
+
+
 def target_in_frame_ratio(series: FlightSeries) -> Result:
     """Fraction (0..1) of the frames after tracking started in which the target is visible (see
     :func:`in_frame_mask`)."""
@@ -177,5 +263,8 @@ def distance_error(series: FlightSeries, header: dict[str, Any]) -> Result:
             return None, ("the header's control_config has no follow.desired_distance_m and some following frames "
                           "lack truth.desired_distance_m")
     err = np.abs(series.truth_distance_m[mask] - desired_m)
+    if not (desired_m > 0).all():
+        return None, f"the desired distance ({source}) must be positive, got {float(desired_m.min())!r}"
     return DistanceError(frames=int(mask.sum()), desired_distance_m=desired, desired_distance_source=source,
-                         mean_m=mean_or_none(err), p95_m=percentile_or_none(err, 95), final_m=float(err[-1])), None
+                         mean_m=mean_or_none(err), p95_m=percentile_or_none(err, 95), final_m=float(err[-1]),
+                         mean_fraction_of_desired=mean_or_none(err / desired_m)), None

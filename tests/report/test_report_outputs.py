@@ -61,9 +61,12 @@ def test_report_folder_with_truth(record_path, tmp_path):
     page = (out / "index.html").read_text()
     for name in PLOTS:
         assert f'src="{name}"' in page
-    assert '<video controls preload="metadata" src="../media/annotated.mp4"' in page
+    assert '<video controls preload="metadata"' in page and '<source src="../media/annotated.mp4"' in page
     assert 'href="../media/annotated.mp4"' in page
-    assert "tracking.success_auc" in page and "centring_error.p95_px" in page
+    assert summary.poster_path is None and "poster=" not in page  # 64 zero bytes: no frame to show
+    tracking = page[page.index("<code>tracking</code>"):page.index("<code>tracking_filtered</code>")]
+    centring = page[page.index("<code>centring_error</code>"):page.index("<code>distance_error</code>")]
+    assert "<td>success_auc</td>" in tracking and "<td>p95_px</td><td class=\"num\">" in centring
     assert "<script" not in page and "http" not in page  # self-contained
 
 

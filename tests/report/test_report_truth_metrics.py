@@ -76,6 +76,7 @@ def test_distance_error_while_following(record_path):
     assert d.mean_m == pytest.approx((2 + 1 + 0.5) / 3)
     assert d.p95_m == pytest.approx(1 + 0.9 * 1)  # sorted 0.5, 1, 2: position 1.9
     assert d.final_m == pytest.approx(0.5)
+    assert d.mean_fraction_of_desired == pytest.approx((2 + 1 + 0.5) / 3 / 10.0)
 
 
 def test_distance_error_uses_configured_distance_not_truth(record_path):
@@ -93,6 +94,48 @@ def test_distance_error_falls_back_to_truth_desired_distance_and_says_so(record_
     d = _metrics(record_path, frames, control_config=cfg).distance_error
     assert d.desired_distance_source == "truth.desired_distance_m" and d.desired_distance_m is None
     assert d.final_m == pytest.approx(4.0)
+    assert d.mean_fraction_of_desired == pytest.approx(4.0 / 8.0)
+
+
+def test_in_frame_of_visible_time_leaves_occluded_frames_out(record_path):
+    hidden = (100.0, 100.0, 20.0, 20.0)  # inside the 640 x 480 image
+    frames = [make_frame(0, 0.0, truth=make_truth()),
+              make_frame(1, 0.1, state="coasting", truth=make_truth(hidden, visible=0.0)),    # fully hidden
+              make_frame(2, 0.2, state="coasting", truth=make_truth(hidden, visible=0.05)),   # 95 % hidden
+              make_frame(3, 0.3, truth=make_truth(None, visible=0.0)),                        # out of view
+              make_frame(4, 0.4, truth=make_truth((630.0, 100.0, 10.0, 20.0), visible=0.05)),  # cut by the border
+              make_frame(5, 0.5, truth=make_truth())]
+    m = _metrics(record_path, frames)
+    r = m.target_in_frame_of_visible
+    assert r.occluded_frames == 2 and r.frames == 4 and r.in_frame_frames == 3
+    assert r.ratio == pytest.approx(3 / 4)
+    assert m.target_in_frame_ratio == pytest.approx(4 / 6)  # the plain ratio counts the occlusion as out of frame
+
+
+def test_lost_episodes_after_an_occlusion_are_told_apart(record_path):
+    inside, edge = (100.0, 100.0, 20.0, 20.0), (0.0, 100.0, 8.0, 20.0)
+    frames = [make_frame(0, 0.0, truth=make_truth()),
+              # 1: occluded while coasting, lost while still hidden, re-acquired
+              make_frame(1, 0.1, state="coasting", box=None, truth=make_truth(inside, visible=0.0)),
+              make_frame(2, 0.2, state="lost", box=None, truth=make_truth(inside, visible=0.0)),
+              make_frame(3, 0.3, state="acquiring", truth=make_truth()),
+              # lost again before following: the same occlusion still explains it
+              make_frame(4, 0.4, state="lost", box=None, truth=make_truth()),
+              make_frame(5, 0.5, truth=make_truth()),
+              # 2: leaves the image at the left border (small visible part, but cut by the edge): not an occlusion
+              make_frame(6, 0.6, state="coasting", box=None, truth=make_truth(edge, visible=0.05)),
+              make_frame(7, 0.7, state="lost", box=None, truth=make_truth(None, visible=0.0)),
+              make_frame(8, 0.8, truth=make_truth()),
+              # 3: lost with the target in plain view
+              make_frame(9, 0.9, state="lost", box=None, truth=make_truth())]
+    lost = _metrics(record_path, frames).lost_outside_occlusion
+    assert lost.total == 4 and lost.after_occlusion == 2 and lost.outside_occlusion == 2
+
+
+def test_lost_outside_occlusion_needs_truth(record_path):
+    m = _metrics(record_path, [make_frame(0, 0.0, state="lost", box=None)])
+    assert m.lost_outside_occlusion is None and "not a simulation" in m.unavailable["lost_outside_occlusion"]
+    assert m.lost_episodes.count == 1
 
 
 def test_never_started_tracking_is_reported_unavailable(record_path):
