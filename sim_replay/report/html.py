@@ -18,7 +18,8 @@ POSTER_JPG = "video_poster.jpg"
 
 #: Unit shown for a metric, by the ending of its (flattened) name; the first match wins.
 _UNIT_SUFFIXES: tuple[tuple[str, str], ...] = (
-    ("_of_desired", "fraction of follow distance"), ("_m_s3", "m/s³"), ("_rad_s3", "rad/s³"), ("_per_min", "1/min"), ("_ms", "ms"), ("_px", "px"),
+    ("_of_desired", "fraction of follow distance"), ("_m_s3", "m/s³"), ("_rad_s3", "rad/s³"),
+    ("_per_min", "1/min"), ("_crossings", "count"), ("_ms", "ms"), ("_px", "px"),
     ("_fraction", "fraction of image diagonal"), ("_s", "s"), ("_m", "m"), ("ratio", "0..1"),
     ("auc", "0..1"), ("precision_20px", "0..1"), ("mean_iou", "0..1"),
 )
@@ -69,6 +70,8 @@ p.summary { font-size: 1.1em; }
 details { margin: 1em 0; }
 summary { cursor: pointer; font-size: 1.2em; font-weight: bold; }
 h3 { margin: 1em 0 0.3em 0; font-size: 1em; }
+details table { width: 44em; }
+details td:first-child { width: 50%; }
 """
 
 

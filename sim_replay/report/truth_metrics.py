@@ -1,6 +1,7 @@
 """Metrics that need the simulation's ground truth (``truth`` block per frame): tracking accuracy, target in
-frame (of all and of the unoccluded time), centring error, distance error and lost episodes outside occlusions. Each function returns ``(result, None)`` or ``(None, reason)``
-when the record cannot give the metric (e.g. a real flight has no truth)."""
+frame (of all and of the unoccluded time), centring error, distance error and lost episodes outside occlusions.
+Each function returns ``(result, None)`` or ``(None, reason)`` when the record cannot give the metric (e.g. a real
+flight has no truth)."""
 from __future__ import annotations
 
 from dataclasses import dataclass

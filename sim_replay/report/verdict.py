@@ -1,10 +1,10 @@
 """The flight's verdict: each goal a flight should meet, its measured value and a pass / fail / not-measured mark.
 
 The goals (:data:`FLIGHT_GOALS`) are the follow-quality goals of issue 16 (target in frame, centring, distance,
-lost episodes) and a loop latency goal (capture to sent setpoint); each is one :class:`Goal` with its unit, threshold
-and how it is measured from :class:`sim_replay.report.metrics.FlightMetrics`. A goal whose metric the flight did
-not give (a real flight has no ground truth; a record without latencies) is marked ``not measured`` with the
-reason, never passed. Definitions: ``docs/report.md`` ("Verdict").
+lost episodes) and a loop latency goal (capture to sent setpoint); each is one :class:`Goal` with its unit,
+threshold and how it is measured from :class:`sim_replay.report.metrics.FlightMetrics`. A goal whose metric the
+flight did not give (a real flight has no ground truth; a record without latencies) is marked ``not measured``
+with the reason, never passed. Definitions: ``docs/report.md`` ("Verdict").
 """
 from __future__ import annotations
 
@@ -85,6 +85,10 @@ class GoalCheck:
     mark: Mark
 
 
+def _episodes(count: int) -> str:
+    return f"{count} lost episode{'' if count == 1 else 's'}"
+
+
 def _reason(metrics: FlightMetrics, key: str, fallback: str) -> str:
     return metrics.unavailable.get(key, fallback)
 
@@ -118,11 +122,11 @@ def _lost(m: FlightMetrics) -> Measurement:
     lost = m.lost_outside_occlusion
     if lost is not None:
         return Measurement(float(lost.outside_occlusion), str(lost.outside_occlusion),
-                           f"{lost.total} lost episodes, {lost.after_occlusion} after an occlusion")
+                           f"{_episodes(lost.total)}, {lost.after_occlusion} after an occlusion")
     if m.lost_episodes.count == 0:  # none at all: none outside occlusions, with or without ground truth
         return Measurement(0.0, "0", "no lost episode")
     return Measurement(None, "not measured",
-                       f"{m.lost_episodes.count} lost episodes; whether an occlusion explains them needs ground "
+                       f"{_episodes(m.lost_episodes.count)}; whether an occlusion explains them needs ground "
                        f"truth ({_reason(m, 'lost_outside_occlusion', 'none in the record')})")
 
 

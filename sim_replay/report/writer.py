@@ -67,8 +67,8 @@ def write_report(record: Union[str, Path, FlightRecord], out_dir: Union[str, Pat
                  video_path: Optional[Union[str, Path]] = None) -> ReportSummary:
     """Write ``metrics.json``, the plots and ``index.html`` for ``record`` (a path or a read record) into
     ``out_dir`` (created if needed). ``video_path`` (an existing annotated video) is shown and linked from the
-    page, not copied; its middle frame is written as the poster still ``video_poster.jpg``. Raises :class:`UserError` for an unreadable/malformed record, a missing video or an
-    unwritable folder."""
+    page, not copied; its middle frame is written as the poster still ``video_poster.jpg``. Raises
+    :class:`UserError` for an unreadable/malformed record, a missing video or an unwritable folder."""
     rec = record if isinstance(record, FlightRecord) else read_record(record)
     video = None
     if video_path is not None:

@@ -57,7 +57,7 @@ def test_good_flight_passes_every_goal(record_path, tmp_path):
     assert values["centring"] == pytest.approx(0.0) and values["distance"] == pytest.approx(0.0)
     assert values["lost_episodes"] == 0 and values["loop_latency"] == pytest.approx(6.0)
     lost = next(c for c in summary.verdict if c.goal.key == "lost_episodes")
-    assert "1 lost episodes, 1 after an occlusion" in lost.measurement.detail
+    assert "1 lost episode, 1 after an occlusion" in lost.measurement.detail
 
 
 def test_bad_flight_fails_every_goal(record_path, tmp_path):
@@ -86,7 +86,7 @@ def test_unmeasured_goals_are_not_measured_never_passed(record_path, tmp_path):
     frames[5:8] = [make_frame(i, 0.1 * i, state="lost", box=None, latency={}) for i in range(5, 8)]
     lost = next(c for c in write_report(record_path(frames, scenario=None), tmp_path / "lost").verdict
                 if c.goal.key == "lost_episodes")
-    assert lost.mark is Mark.NOT_MEASURED and "1 lost episodes" in lost.measurement.detail
+    assert lost.mark is Mark.NOT_MEASURED and "1 lost episode;" in lost.measurement.detail
 
 
 def test_value_at_the_goal_meets_it():
