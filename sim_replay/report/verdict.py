@@ -89,33 +89,36 @@ def _episodes(count: int) -> str:
     return f"{count} lost episode{'' if count == 1 else 's'}"
 
 
-def _reason(metrics: FlightMetrics, key: str, fallback: str) -> str:
-    return metrics.unavailable.get(key, fallback)
+def _not_measured(metrics: FlightMetrics, key: str) -> Measurement:
+    """Not measured, with the reason ``metrics.unavailable`` gives for ``key``."""
+    return Measurement(None, "not measured", metrics.unavailable.get(key, f"the record gives no {key}"))
+
+
+def _percent(fraction: float, detail: str) -> Measurement:
+    return Measurement(100.0 * fraction, f"{100.0 * fraction:.2f} %", detail)
 
 
 def _in_frame(m: FlightMetrics) -> Measurement:
     r = m.target_in_frame_of_visible
     if r is None:
-        return Measurement(None, "not measured", _reason(m, "target_in_frame_of_visible", "needs ground truth"))
-    return Measurement(100.0 * r.ratio, f"{100.0 * r.ratio:.2f} %",
-                       f"{r.in_frame_frames} of {r.frames} frames; {r.occluded_frames} occluded frames left out")
+        return _not_measured(m, "target_in_frame_of_visible")
+    return _percent(r.ratio, f"{r.in_frame_frames} of {r.frames} frames; {r.occluded_frames} occluded frames left out")
 
 
 def _centring(m: FlightMetrics) -> Measurement:
     c = m.centring_error
     if c is None:
-        return Measurement(None, "not measured", _reason(m, "centring_error", "needs ground truth"))
-    return Measurement(100.0 * c.mean_fraction, f"{100.0 * c.mean_fraction:.2f} %",
-                       f"mean {c.mean_px:.1f} px, p95 {c.p95_px:.1f} px over {c.frames} frames in frame")
+        return _not_measured(m, "centring_error")
+    return _percent(c.mean_fraction, f"mean {c.mean_px:.1f} px, p95 {c.p95_px:.1f} px over {c.frames} frames in frame")
 
 
 def _distance(m: FlightMetrics) -> Measurement:
     d = m.distance_error
     if d is None:
-        return Measurement(None, "not measured", _reason(m, "distance_error", "needs ground truth"))
+        return _not_measured(m, "distance_error")
     follow = f"{d.desired_distance_m:g} m" if d.desired_distance_m is not None else "each frame's truth"
-    return Measurement(100.0 * d.mean_fraction_of_desired, f"{100.0 * d.mean_fraction_of_desired:.2f} %",
-                       f"mean {d.mean_m:.2f} m of a {follow} follow distance over {d.frames} following frames")
+    return _percent(d.mean_fraction_of_desired,
+                    f"mean {d.mean_m:.2f} m of a {follow} follow distance over {d.frames} following frames")
 
 
 def _lost(m: FlightMetrics) -> Measurement:
@@ -127,13 +130,13 @@ def _lost(m: FlightMetrics) -> Measurement:
         return Measurement(0.0, "0", "no lost episode")
     return Measurement(None, "not measured",
                        f"{_episodes(m.lost_episodes.count)}; whether an occlusion explains them needs ground "
-                       f"truth ({_reason(m, 'lost_outside_occlusion', 'none in the record')})")
+                       f"truth ({m.unavailable.get('lost_outside_occlusion', 'none in the record')})")
 
 
 def _latency(m: FlightMetrics) -> Measurement:
     total = m.latency.get("total")
     if total is None or total.p99_ms is None:
-        return Measurement(None, "not measured", _reason(m, "latency", "no frame reports latency_ms.total"))
+        return Measurement(None, "not measured", m.unavailable.get("latency", "no frame reports latency_ms.total"))
     return Measurement(total.p99_ms, f"p50 {total.p50_ms:.2f} ms · p99 {total.p99_ms:.2f} ms",
                        f"capture to sent setpoint (latency_ms.total) over {total.frames} frames")
 
