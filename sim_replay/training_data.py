@@ -134,3 +134,117 @@ def coco_videos(root: Path, split: str = "train2017", min_area_px: float = 64.0)
         path = root / split / images[a["image_id"]]
         videos.append(_image_file_video(f"coco/{a['id']}", [path], np.array([a["bbox"]], np.float64)))
     return videos
+
+
+YOLO_IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")
+
+
+def _image_size(path: Path) -> tuple[int, int]:
+    """``(width, height)`` of an image file from its header (Pillow reads no pixels for this)."""
+    from PIL import Image
+
+    with Image.open(path) as im:
+        return im.size
+
+
+def read_yolo_boxes(root: Path, min_area_px: float = 64.0) -> list[tuple[Path, np.ndarray]]:
+    """Every image of a YOLO-style folder with its boxes in pixels ``(N, 4)`` ``x, y, w, h``.
+
+    Layouts: ``<root>/images/**/<stem>.<ext>`` with ``<root>/labels/**/<stem>.txt`` (the Ultralytics layout),
+    or label files beside the images. A label line is ``class cx cy w h`` normalised to the image (0..1);
+    boxes smaller than ``min_area_px`` (pixels squared) are left out, images without a label file are skipped.
+    A malformed line is an error naming the file and line.
+    """
+    from app.errors import UserError
+
+    root = Path(root)
+    images = sorted(p for p in root.rglob("*") if p.suffix.lower() in YOLO_IMAGE_SUFFIXES and p.is_file())
+    if not images:
+        raise UserError(f"YOLO root {root}: no images (*.jpg, *.png) found")
+    out: list[tuple[Path, np.ndarray]] = []
+    for img in images:
+        rel = img.relative_to(root)
+        candidates = [img.with_suffix(".txt")]
+        if rel.parts and rel.parts[0] == "images":
+            candidates.insert(0, root / "labels" / Path(*rel.parts[1:]).with_suffix(".txt"))
+        label = next((c for c in candidates if c.is_file()), None)
+        if label is None:
+            continue
+        try:
+            lines = label.read_text(encoding="utf-8").splitlines()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise UserError(f"YOLO label file {label}: unreadable ({exc})") from None
+        rows = []
+        for n, line in enumerate(lines, 1):
+            parts = line.split()
+            if not parts:
+                continue
+            try:
+                cx, cy, w, h = (float(v) for v in parts[1:5])
+                if len(parts) < 5 or not all(np.isfinite([cx, cy, w, h])) or not (0 < w <= 1 and 0 < h <= 1):
+                    raise ValueError
+            except ValueError:
+                raise UserError(f"YOLO label file {label} line {n}: expected 'class cx cy w h' normalised to 0..1, "
+                                f"got {line.strip()!r}") from None
+            rows.append((cx, cy, w, h))
+        if not rows:
+            continue
+        iw, ih = _image_size(img)
+        b = np.array(rows, np.float64) * np.array([iw, ih, iw, ih])
+        boxes = np.stack([b[:, 0] - b[:, 2] / 2, b[:, 1] - b[:, 3] / 2, b[:, 2], b[:, 3]], axis=1)
+        boxes = boxes[boxes[:, 2] * boxes[:, 3] >= min_area_px]
+        if len(boxes):
+            out.append((img, boxes))
+    return out
+
+
+def yolo_videos(root: Path, min_area_px: float = 64.0) -> list[TrainingVideo]:
+    """A YOLO-style image set (:func:`read_yolo_boxes`): each box a one-frame video (template and search from
+    the same image, as the official training uses COCO)."""
+    return [_image_file_video(f"yolo/{img.stem}/{k}", [img], boxes[k:k + 1])
+            for img, boxes in read_yolo_boxes(root, min_area_px) for k in range(len(boxes))]
+
+
+def _read_rgb(path: Path) -> np.ndarray:
+    from app.errors import UserError
+
+    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise UserError(f"image {path}: not readable as an image")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def copy_paste_videos(objects: Sequence[TrainingVideo], backgrounds: Sequence[Path], count: int, seed: int,
+                      frames: int = 40) -> list[TrainingVideo]:
+    """``count`` copy-paste videos (:class:`tracker.training.copy_paste.CopyPasteVideo`): real annotated objects
+    (a box drawn from ``objects``) moved over real ``backgrounds`` (image files), deterministic for ``seed``."""
+    from app.errors import UserError
+    from tracker.training.copy_paste import CopyPasteConfig, CopyPasteVideo
+
+    if not objects:
+        raise UserError("copy-paste: no annotated objects to paste (the object source is empty)")
+    if not backgrounds:
+        raise UserError("copy-paste: no background images")
+    rng = np.random.default_rng(seed)
+    cfg = CopyPasteConfig(frames=frames)
+    videos: list[TrainingVideo] = []
+    bg_cache: dict[Path, np.ndarray] = {}
+    tries = 0
+    while len(videos) < count and tries < 20 * count:
+        tries += 1
+        v = objects[int(rng.integers(len(objects)))]
+        i = int(rng.integers(len(v)))
+        b = v.box(i)
+        if b is None or b[2] < 8 or b[3] < 8:
+            continue
+        bg_path = backgrounds[int(rng.integers(len(backgrounds)))]
+        if bg_path not in bg_cache:
+            bg_cache[bg_path] = _read_rgb(bg_path)
+        videos.append(CopyPasteVideo(f"copy_paste/{len(videos)}", v.frame(i), b, bg_cache[bg_path],
+                                     seed=int(rng.integers(2**31)), config=cfg))
+    return videos
+
+
+def image_files(root: Path) -> list[Path]:
+    """Every image file under ``root`` (recursively, sorted)."""
+    return sorted(p for p in Path(root).rglob("*") if p.suffix.lower() in YOLO_IMAGE_SUFFIXES and p.is_file())

@@ -12,7 +12,7 @@ lr_drop_epoch = 10
 [train.sampling]              # max_interval, factors, sizes, jitter, flip/gray/brightness
 
 [[data]]
-format = "synthetic"          # synthetic | got10k | lasot | trackingnet | coco
+format = "synthetic"          # synthetic | got10k | lasot | otb | uav123 | ... | trackingnet | coco | yolo | copy_paste
 weight = 1.0
 scenes = 160                  # synthetic: random scenes with seeds first_seed .. first_seed + scenes - 1
 [[data]]
@@ -33,6 +33,7 @@ work starts.
 from __future__ import annotations
 
 import dataclasses
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Optional
@@ -43,13 +44,22 @@ from app.errors import UserError
 from tracker.strict_config import build_dataclass, read_toml
 from tracker.training.trainer import TrainConfig
 
-DATA_FORMATS = ("synthetic", "got10k", "lasot", "trackingnet", "coco")
+#: Sequence layouts read through the benchmark readers (:data:`sim_replay.datasets.FORMATS`, less synthetic).
+SEQUENCE_FORMATS = ("got10k", "lasot", "otb", "uav123", "uav123_10fps", "dtb70", "uavdt", "uavtrack112",
+                    "uavtrack112_l", "visdrone")
+DATA_FORMATS = ("synthetic", *SEQUENCE_FORMATS, "trackingnet", "coco", "yolo", "copy_paste")
 
 
 @dataclass
 class DataSpec:
-    """One training data source. ``root`` for the dataset formats; ``scenes``, ``first_seed``,
-    ``frames_per_scene``, ``frame_stride`` for ``synthetic`` (seeds >= 1000 by convention)."""
+    """One training data source.
+
+    ``root`` for the dataset formats (a sequence layout, ``trackingnet``, ``coco``, ``yolo``); ``scenes``,
+    ``first_seed``, ``frames_per_scene``, ``frame_stride`` for ``synthetic`` (seeds >= 1000 by convention);
+    ``copy_paste``: ``videos`` videos of ``frames_per_scene`` frames, objects from ``root`` read as
+    ``objects_format`` (``yolo`` or a sequence layout), pasted on the images under ``backgrounds``, seed
+    ``first_seed``.
+    """
 
     format: str
     weight: float = 1.0
@@ -59,6 +69,10 @@ class DataSpec:
     frames_per_scene: int = 30
     frame_stride: int = 4
     coco_split: str = "train2017"
+    min_area_px: float = 64.0
+    objects_format: str = "yolo"
+    backgrounds: Optional[str] = None
+    videos: int = 200
 
 
 @dataclass
@@ -104,6 +118,17 @@ def load_training_file(path: Optional[str | Path]) -> TrainingFile:
                 problems.append(f"{k}.root: required for format {d.format}")
             elif not Path(d.root).is_dir():
                 problems.append(f"{k}.root: folder not found: {d.root}")
+        if d.format == "copy_paste":
+            if d.objects_format not in ("yolo", *SEQUENCE_FORMATS):
+                problems.append(f"{k}.objects_format: unknown {d.objects_format!r} (yolo or a sequence layout)")
+            if not d.backgrounds:
+                problems.append(f"{k}.backgrounds: required for format copy_paste (a folder of images)")
+            elif not Path(d.backgrounds).is_dir():
+                problems.append(f"{k}.backgrounds: folder not found: {d.backgrounds}")
+            if d.videos < 1:
+                problems.append(f"{k}.videos: must be >= 1, got {d.videos}")
+        if not d.min_area_px >= 0:
+            problems.append(f"{k}.min_area_px: must be >= 0, got {d.min_area_px}")
         if not d.weight > 0:
             problems.append(f"{k}.weight: must be > 0, got {d.weight}")
         if d.format == "synthetic" and (d.scenes < 1 or d.frames_per_scene < 2 or d.frame_stride < 1):
@@ -122,21 +147,31 @@ def load_training_file(path: Optional[str | Path]) -> TrainingFile:
 
 def build_sources(tf: TrainingFile, progress: bool = True) -> list[Any]:
     """The weighted training sources (:class:`tracker.training.data.WeightedSource`)."""
-    from sim_replay.training_data import (benchmark_videos, coco_videos, render_synthetic_videos,
-                                          trackingnet_videos)
+    from sim_replay.training_data import (benchmark_videos, coco_videos, copy_paste_videos, image_files,
+                                          render_synthetic_videos, trackingnet_videos, yolo_videos)
     from tracker.training.data import WeightedSource
+
+    def annotated(fmt: str, root: str) -> list[Any]:
+        if fmt in SEQUENCE_FORMATS:
+            return benchmark_videos(fmt, Path(root))
+        if fmt == "trackingnet":
+            return trackingnet_videos(Path(root))
+        if fmt == "coco":
+            return coco_videos(Path(root), d.coco_split, d.min_area_px)
+        return yolo_videos(Path(root), d.min_area_px)
 
     sources = []
     for d in tf.data:
         if d.format == "synthetic":
             videos = render_synthetic_videos(range(d.first_seed, d.first_seed + d.scenes), d.frames_per_scene,
                                              d.frame_stride, Path(tf.cache_dir), progress=progress)
-        elif d.format in ("got10k", "lasot"):
-            videos = benchmark_videos(d.format, Path(d.root))
-        elif d.format == "trackingnet":
-            videos = trackingnet_videos(Path(d.root))
+        elif d.format == "copy_paste":
+            videos = copy_paste_videos(annotated(d.objects_format, d.root), image_files(Path(d.backgrounds)),
+                                       d.videos, d.first_seed, d.frames_per_scene)
         else:
-            videos = coco_videos(Path(d.root), d.coco_split)
+            videos = annotated(d.format, d.root)
+        if progress:
+            print(f"data {d.format} ({d.root or d.scenes}): {len(videos)} videos, weight {d.weight}", file=sys.stderr)
         sources.append(WeightedSource(f"{d.format}", videos, d.weight))
     return sources
 

@@ -124,22 +124,31 @@ class LossTerms:
     mean_iou: torch.Tensor
 
 
-SIMILARITY_LOSSES: tuple[str, ...] = ("l1", "ce")
+SIMILARITY_LOSSES: tuple[str, ...] = ("l1", "ce", "soft_ce")
 
 
-def similarity_loss(pro: torch.Tensor, cos_tensor: torch.Tensor, kind: str = "l1") -> torch.Tensor:
+def similarity_loss(pro: torch.Tensor, cos_tensor: torch.Tensor, kind: str = "l1",
+                    temperature: float = 0.002) -> torch.Tensor:
     """Loss of the selection module against the one-hot of the most similar block.
 
     ``l1`` (official): ``mean |pro - onehot|`` on the independent sigmoid outputs. ``ce``: cross-entropy of the
     softmax over the candidates' logits (``logit(pro)``) with the target block; unlike L1, whose optimum per
     output is the *median* target (0 for every block that wins less than half the time, so the argmax over
     near-zero outputs becomes arbitrary and collapses), it keeps the per-sample ranking of the blocks.
+    ``soft_ce``: cross-entropy against ``softmax(cos / temperature)`` instead of the one-hot: the layer-wise
+    similarities of one sample differ by about 0.001-0.01, so the one-hot throws away how close the runners-up
+    are; the soft target keeps the per-sample ranking and its margins (``temperature`` in cosine units).
     """
     if kind == "l1":
         return torch.mean(torch.abs(pro - similarity_target(cos_tensor)))
     if kind == "ce":
         logits = torch.logit(pro.clamp(1e-6, 1 - 1e-6))
         return F.cross_entropy(logits, torch.argmax(cos_tensor, dim=1))
+    if kind == "soft_ce":
+        if not temperature > 0:
+            raise ValueError(f"similarity temperature must be > 0, got {temperature}")
+        logits = torch.logit(pro.clamp(1e-6, 1 - 1e-6))
+        return F.cross_entropy(logits, F.softmax(cos_tensor.float() / temperature, dim=1))
     raise ValueError(f"similarity loss must be one of {SIMILARITY_LOSSES}, got {kind!r}")
 
 
@@ -151,6 +160,7 @@ def sglatrack_loss(
     cos_tensor: torch.Tensor,
     gt_heatmap: torch.Tensor | None = None,
     similarity_kind: str = "l1",
+    similarity_temperature: float = 0.002,
 ) -> LossTerms:
     """The official SGLATrack objective: ``2 GIoU + 5 L1 + 1 focal + 0.2 |pro - onehot(argmax cos)|``.
 
@@ -159,7 +169,8 @@ def sglatrack_loss(
         score_map: (B, 1, 16, 16) predicted centre score in (0, 1).
         gt_boxes_xywh: (B, 4) ground truth ``[x, y, w, h]`` normalised to the search crop.
         pro: (B, K) selection-module sigmoid outputs; cos_tensor: (B, K) similarity scores.
-        similarity_kind: ``l1`` (official) or ``ce`` (see :func:`similarity_loss`).
+        similarity_kind: ``l1`` (official), ``ce`` or ``soft_ce`` (see :func:`similarity_loss`).
+        similarity_temperature: ``soft_ce`` only: softmax temperature on the cosine scores.
         gt_heatmap: optional precomputed (B, 1, 16, 16) target (default: :func:`gaussian_heatmap`).
     """
     if gt_heatmap is None:
@@ -174,7 +185,7 @@ def sglatrack_loss(
         iou = torch.tensor(0.0, device=pred.device)
     l1 = F.l1_loss(pred, gt)
     focal = focal_loss(score_map, gt_heatmap)
-    sim = similarity_loss(pro, cos_tensor, similarity_kind)
+    sim = similarity_loss(pro, cos_tensor, similarity_kind, similarity_temperature)
     total = GIOU_WEIGHT * giou_loss + L1_WEIGHT * l1 + FOCAL_WEIGHT * focal + SIMILARITY_WEIGHT * sim
     return LossTerms(total=total, giou=giou_loss.detach(), l1=l1.detach(), focal=focal.detach(),
                      similarity=sim.detach(), mean_iou=iou.detach().mean())

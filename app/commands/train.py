@@ -3,6 +3,7 @@
     sglafollow train --out results/train                      # built-in synthetic aerial scenes
     sglafollow train --config train.toml --out results/train  # your datasets and options
     sglafollow train --config train.toml --out results/train --resume
+    sglafollow train --config train.toml --out results/train --resume --chunk-epochs 2   # in chunks
     torchrun --nproc-per-node 4 -m app.cli train --config train.toml --out results/train   # multi-GPU
 
 Writes checkpoints in the official ``{'net': ...}`` format (``checkpoint_epNNNN.pth.tar``, ``last.pth.tar``),
@@ -25,6 +26,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", metavar="FILE", help="training configuration (TOML); default: synthetic scenes")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--resume", action="store_true", help="continue from DIR/last.pth.tar")
+    p.add_argument("--chunk-epochs", type=int, metavar="N",
+                   help="train at most N epochs in this run, then stop (continue later with --resume)")
     p.add_argument("--export", metavar="FILE", help="after training, write the weights as float16 to FILE")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=run)
@@ -33,9 +36,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from sim_replay.training_setup import build_sources, build_validation, load_training_file
     from tracker.training.data import PairSampler
-    from tracker.training.imagenet_init import load_imagenet_backbone
+    from tracker.training.imagenet_init import load_initial_weights
     from tracker.training.trainer import Trainer, export_weights
 
+    if args.chunk_epochs is not None and args.chunk_epochs < 1:
+        raise UserError(f"--chunk-epochs: must be >= 1, got {args.chunk_epochs}")
     tf = load_training_file(args.config)
     out = Path(args.out)
     last = out / "last.pth.tar"
@@ -47,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     if tf.train.init_checkpoint:
         if not Path(tf.train.init_checkpoint).is_file():
             raise UserError(f"train.init_checkpoint: file not found: {tf.train.init_checkpoint}")
-        init = lambda model: load_imagenet_backbone(model, tf.train.init_checkpoint)  # noqa: E731
+        init = lambda model: load_initial_weights(model, tf.train.init_checkpoint)  # noqa: E731
     progress = not args.quiet
     sampler = PairSampler(build_sources(tf, progress), tf.train.sampling)
     val_sampler, validate = build_validation(tf, progress)
@@ -57,7 +62,9 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
     if args.resume:
         trainer.resume(last)
-    trainer.run(out, progress=progress)
+    trainer.run(out, progress=progress, max_epochs=args.chunk_epochs)
+    if trainer.epoch < tf.train.epochs:
+        print(f"stopped after epoch {trainer.epoch} of {tf.train.epochs}; continue with --resume")
     if args.export:
         export_weights(last, Path(args.export))
         print(f"weights exported to {args.export}")

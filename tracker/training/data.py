@@ -2,7 +2,8 @@
 
 Official ``deit_distilled`` values: template factor 2 at 128 px without jitter; search factor 4 at 256 px with
 centre jitter 3 and scale jitter 0.25; template and search frames at most 200 frames apart; joint horizontal
-flip (p 0.5) and grey-scale (p 0.05); per-image brightness jitter 0.2; ImageNet normalisation.
+flip (p 0.5) and grey-scale (p 0.05); per-image brightness jitter 0.2; ImageNet normalisation. Optional UAV augmentation of the search crop (low resolution, motion blur,
+rotation, large motion; :mod:`tracker.training.augment`), off by default.
 
 Boxes: videos give ``(x, y, w, h)`` in image pixels; the search target box is returned normalised to the
 search crop, ``[x, y, w, h]`` in 0..1 (the training ground-truth format of the losses).
@@ -18,6 +19,7 @@ import numpy as np
 import torch
 
 from tracker.preprocessing import IMAGENET_MEAN, IMAGENET_STD, sample_target
+from tracker.training.augment import UAVAugmentConfig, augment_search
 
 
 class TrainingVideo(Protocol):
@@ -56,6 +58,7 @@ class SamplingConfig:
     gray_prob: float = 0.05
     brightness_jitter: float = 0.2
     max_tries: int = 50
+    uav: UAVAugmentConfig = UAVAugmentConfig()
 
 
 @dataclass
@@ -112,7 +115,10 @@ class PairSampler:
             if s_box is None or t_box[2] < 2 or t_box[3] < 2 or s_box[2] < 2 or s_box[3] < 2:
                 continue
             t_crop = sample_target(video.frame(t_idx), t_box, c.template_factor, c.template_size_px)
-            jb = jittered_box(s_box, c.center_jitter, c.scale_jitter, rng)
+            jitter = c.center_jitter
+            if c.uav.large_motion_prob > 0 and rng.random() < c.uav.large_motion_prob:
+                jitter = c.uav.large_motion_jitter
+            jb = jittered_box(s_box, jitter, c.scale_jitter, rng)
             if jb[2] * jb[3] < 1:
                 continue
             s_crop = sample_target(video.frame(s_idx), jb, c.search_factor, c.search_size_px)
@@ -123,6 +129,10 @@ class PairSampler:
             if not (0.0 < cx < 1.0 and 0.0 < cy < 1.0):
                 continue
             t_img, s_img = t_crop.image, s_crop.image
+            if c.uav.active:
+                s_img, box = augment_search(s_img, box, c.uav, rng)
+                if box[2] * c.search_size_px < 2 or box[3] * c.search_size_px < 2:
+                    continue
             if rng.random() < c.gray_prob:
                 t_img, s_img = (np.repeat(cv2.cvtColor(i, cv2.COLOR_RGB2GRAY)[..., None], 3, 2) for i in (t_img, s_img))
             if rng.random() < c.flip_prob:

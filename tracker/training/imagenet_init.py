@@ -1,4 +1,5 @@
-"""Initialising the SGLATrack backbone from an ImageNet DeiT / ViT checkpoint file (timm or DeiT layout).
+"""Initialising SGLATrack for training: from a whole SGLATrack checkpoint (fine-tuning) or the backbone from an
+ImageNet DeiT / ViT checkpoint file (timm or DeiT layout).
 
 Accepted files: a timm state dict (``cls_token``, ``pos_embed``, ``patch_embed.proj.*``, ``blocks.*``,
 ``norm.*``), the DeiT release format (``{'model': state_dict}``), or either with a ``backbone.`` prefix. The
@@ -32,6 +33,19 @@ def resize_pos_embed(pos: torch.Tensor, num_prefix: int, grid: int) -> torch.Ten
     m = patch.reshape(1, g, g, c).permute(0, 3, 1, 2)
     m = F.interpolate(m.float(), size=(grid, grid), mode="bicubic", align_corners=False)
     return m.permute(0, 2, 3, 1).reshape(1, grid * grid, c).to(pos.dtype)
+
+
+def load_initial_weights(model: SGLATrack, path: str | os.PathLike[str]) -> list[str]:
+    """Initialise ``model`` from ``path``: a whole SGLATrack checkpoint (fine-tuning: every weight, strict) or an
+    ImageNet DeiT / ViT backbone (:func:`load_imagenet_backbone`). Returns the loaded key names."""
+    from tracker.checkpoint import check_state_dict, guess_variant
+
+    sd = read_checkpoint(path)
+    if guess_variant(sd) is not None or any(k.startswith("box_head.") for k in sd):
+        check_state_dict(model, sd, source=f"init checkpoint {path}", variant=model.cfg.name)
+        model.load_state_dict({k: v.float() for k, v in sd.items()}, strict=True)
+        return list(sd)
+    return load_imagenet_backbone(model, path)
 
 
 def load_imagenet_backbone(model: SGLATrack, path: str | os.PathLike[str]) -> list[str]:

@@ -39,10 +39,13 @@ AMP_MODES = ("off", "bf16", "fp16")
 
 @dataclass
 class OptimConfig:
-    """Optimiser: head learning rate ``lr``; backbone (incl. selection module) ``lr * backbone_multiplier``."""
+    """Optimiser: head learning rate ``lr``; backbone ``lr * backbone_multiplier``; the selection module
+    ``lr * selection_multiplier`` (0: the backbone's, as in the official code, where it sits under ``backbone.``;
+    a small MLP learning a per-sample choice needs more than the backbone's fine-tuning rate)."""
 
     lr: float = 4e-4
     backbone_multiplier: float = 0.1
+    selection_multiplier: float = 0.0
     weight_decay: float = 1e-4
     lr_drop_epoch: int = 240
     lr_drop_factor: float = 0.1
@@ -61,7 +64,8 @@ class TrainConfig:
         device: ``cpu`` or ``cuda``.
         drop_path_rate: stochastic depth of the backbone blocks.
         similarity_target: ``official`` (code behaviour) or ``paper`` (definition in the paper).
-        similarity_loss: ``l1`` (official) or ``ce`` (cross-entropy; see :func:`tracker.losses.similarity_loss`).
+        similarity_loss: ``l1`` (official), ``ce`` (cross-entropy) or ``soft_ce`` (cross-entropy against the
+            softmax of the similarities at ``similarity_temperature``; see :func:`tracker.losses.similarity_loss`).
         explore_prob, explore_decay_epochs: selection balancing: a sample runs a random candidate block with
             this probability, decaying linearly to 0 over ``explore_decay_epochs`` (0 = constant).
         val_pairs: held-out pairs scored after every epoch (mean IoU, selected-block distribution).
@@ -81,6 +85,7 @@ class TrainConfig:
     drop_path_rate: float = 0.1
     similarity_target: str = "official"
     similarity_loss: str = "l1"
+    similarity_temperature: float = 0.002
     explore_prob: float = 0.0
     explore_decay_epochs: int = 0
     val_pairs: int = 64
@@ -120,8 +125,13 @@ class TrainConfig:
         for k in ("lr", "backbone_multiplier", "grad_clip_norm", "lr_drop_factor"):
             if not getattr(o, k) > 0:
                 p.append(f"optim.{k}: must be > 0, got {getattr(o, k)}")
+        if not 0 < self.similarity_temperature <= 1:
+            p.append(f"similarity_temperature: must be in (0, 1] (cosine units), got {self.similarity_temperature}")
+        if o.selection_multiplier < 0:
+            p.append(f"optim.selection_multiplier: must be >= 0, got {o.selection_multiplier}")
         if o.weight_decay < 0:
             p.append(f"optim.weight_decay: must be >= 0, got {o.weight_decay}")
+        p.extend(self.sampling.uav.problems("sampling.uav."))
         return p
 
 
@@ -182,11 +192,16 @@ class Trainer:
                 self.model, device_ids=[self.device.index] if self.device.type == "cuda" else None,
                 find_unused_parameters=True)
         o = config.optim
-        head = [p for n, p in self.model.named_parameters() if not n.startswith("backbone.")]
-        backbone = [p for n, p in self.model.named_parameters() if n.startswith("backbone.")]
-        self.optimizer = torch.optim.AdamW([{"params": head, "lr": o.lr},
-                                            {"params": backbone, "lr": o.lr * o.backbone_multiplier}],
-                                           lr=o.lr, weight_decay=o.weight_decay)
+        named = list(self.model.named_parameters())
+        head = [p for n, p in named if not n.startswith("backbone.")]
+        backbone = [p for n, p in named if n.startswith("backbone.") and not n.startswith("backbone.MLP.")]
+        selection = [p for n, p in named if n.startswith("backbone.MLP.")]
+        groups = [{"params": head, "lr": o.lr}, {"params": backbone, "lr": o.lr * o.backbone_multiplier}]
+        if o.selection_multiplier > 0:
+            groups.append({"params": selection, "lr": o.lr * o.selection_multiplier})
+        else:
+            groups[1]["params"] = backbone + selection
+        self.optimizer = torch.optim.AdamW(groups, lr=o.lr, weight_decay=o.weight_decay)
         self.scheduler = torch.optim.lr_scheduler.StepLR(self.optimizer, o.lr_drop_epoch, gamma=o.lr_drop_factor)
         self.scaler = torch.amp.GradScaler("cuda") if config.amp == "fp16" else None
         self.epoch = 0  # epochs completed
@@ -242,7 +257,7 @@ class Trainer:
             out = self.net(t, s)
         bb = out.backbone
         loss = sglatrack_loss(out.pred_boxes.float(), out.score_map.float(), gt, bb.pro.float(), bb.cos_tensor.float(),
-                              similarity_kind=c.similarity_loss)
+                              similarity_kind=c.similarity_loss, similarity_temperature=c.similarity_temperature)
         self.optimizer.zero_grad(set_to_none=True)
         if self.scaler is not None:
             self.scaler.scale(loss.total).backward()
@@ -278,16 +293,18 @@ class Trainer:
         hist = {k: blocks.count(k) / max(len(blocks), 1) for k in self.model.cfg.candidate_blocks}
         return float(np.mean(ious)), hist
 
-    def run(self, out_dir: Path, progress: bool = True) -> list[EpochStats]:
-        """Train until ``epochs`` are completed (continuing after :meth:`resume`)."""
+    def run(self, out_dir: Path, progress: bool = True, max_epochs: Optional[int] = None) -> list[EpochStats]:
+        """Train until ``epochs`` are completed (continuing after :meth:`resume`), or for at most ``max_epochs``
+        more epochs in this call (a chunk: the next ``resume`` + ``run`` goes on from there)."""
         c = self.cfg
+        stop_at = c.epochs if max_epochs is None else min(c.epochs, self.epoch + max_epochs)
         steps = c.samples_per_epoch // (c.batch_size * self.world)
         out_dir = Path(out_dir)
         main = self.rank == 0
         if main:
             out_dir.mkdir(parents=True, exist_ok=True)
         log_path = out_dir / "train_log.jsonl"
-        while self.epoch < c.epochs:
+        while self.epoch < stop_at:
             t0 = time.monotonic()
             sums: dict[str, float] = {}
             for step in range(steps):

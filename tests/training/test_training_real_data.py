@@ -1,0 +1,240 @@
+"""Training on scarce real data: YOLO image sets, sequence layouts, copy-paste videos, UAV augmentation,
+the per-sample selection loss, fine-tuning from an SGLATrack checkpoint and training in chunks."""
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from skimage import data as skdata
+
+from app.cli import main
+from app.errors import UserError
+from tracker.checkpoint import save_checkpoint
+from tracker.losses import similarity_loss
+from tracker.models import build_sglatrack
+from tracker.training.augment import UAVAugmentConfig, augment_search, low_resolution, motion_blur, rotate
+from tracker.training.copy_paste import CopyPasteVideo
+from tracker.training.data import InMemoryVideo, PairSampler, SamplingConfig, WeightedSource
+from tracker.training.imagenet_init import load_initial_weights
+from tracker.training.trainer import OptimConfig, TrainConfig, Trainer
+
+
+def _write_yolo(root, n=3):
+    (root / "images" / "a").mkdir(parents=True)
+    (root / "labels" / "a").mkdir(parents=True)
+    for i in range(n):
+        cv2.imwrite(str(root / "images" / "a" / f"im{i}.jpg"), np.full((100, 200, 3), 40 * i, np.uint8))
+        (root / "labels" / "a" / f"im{i}.txt").write_text("0 0.5 0.5 0.2 0.4\n3 0.1 0.1 0.01 0.01\n")
+    cv2.imwrite(str(root / "images" / "a" / "unlabelled.jpg"), np.zeros((10, 10, 3), np.uint8))
+
+
+def test_yolo_image_sets_become_one_frame_videos_in_pixels(tmp_path):
+    from sim_replay.training_data import read_yolo_boxes, yolo_videos
+
+    _write_yolo(tmp_path / "y")
+    rows = read_yolo_boxes(tmp_path / "y")
+    assert len(rows) == 3  # the unlabelled image is skipped
+    # 0.5,0.5,0.2,0.4 of a 200 x 100 image -> x 80, y 30, w 40, h 40; the 2 x 1 px box is under min_area.
+    np.testing.assert_allclose(rows[0][1], [[80, 30, 40, 40]])
+    vids = yolo_videos(tmp_path / "y")
+    assert len(vids) == 3 and len(vids[0]) == 1 and vids[0].box(0) == (80.0, 30.0, 40.0, 40.0)
+    assert vids[0].frame(0).shape == (100, 200, 3)
+    (tmp_path / "y" / "labels" / "a" / "im1.txt").write_text("0 0.5 0.5 0.2\n")
+    with pytest.raises(UserError, match=r"im1.txt line 1: expected 'class cx cy w h'"):
+        read_yolo_boxes(tmp_path / "y")
+    with pytest.raises(UserError, match="no images"):
+        read_yolo_boxes(tmp_path / "y" / "labels")
+
+
+def test_copy_paste_video_moves_the_real_object_over_the_real_background():
+    obj, bg = skdata.astronaut(), skdata.coffee()
+    box = (170.0, 30.0, 130.0, 160.0)
+    v = CopyPasteVideo("cp", obj, box, bg, seed=5)
+    w = CopyPasteVideo("cp", obj, box, bg, seed=5)
+    assert len(v) == 40
+    assert np.array_equal(v.frame(7), w.frame(7)) and v.box(7) == w.box(7)  # deterministic
+    centres = []
+    for i in (0, 20, 39):
+        f, b = v.frame(i), v.box(i)
+        assert f.shape == (360, 640, 3) and f.dtype == np.uint8
+        if b is None:
+            continue
+        x, y, bw, bh = (int(round(t)) for t in b)
+        # The pasted pixels are the object's (resized), not the background's.
+        ref = cv2.resize(obj[30:190, 170:300], (bw, bh), interpolation=cv2.INTER_AREA).astype(float)
+        got = f[y:y + bh, x:x + bw].astype(float)
+        assert np.abs(got - ref).mean() < 0.5 * np.abs(bg[:bh, :bw].astype(float) - ref).mean()
+        centres.append((x + bw / 2, y + bh / 2))
+    assert len(centres) >= 2 and centres[0] != centres[-1]  # it moves
+    with pytest.raises(ValueError, match="smaller than 2 px"):
+        CopyPasteVideo("bad", obj, (0, 0, 1, 1), bg, seed=1)
+
+
+def test_copy_paste_source_from_a_training_file(tmp_path, capsys):
+    from sim_replay.training_setup import build_sources, load_training_file
+
+    _write_yolo(tmp_path / "objects")
+    (tmp_path / "bg").mkdir()
+    cv2.imwrite(str(tmp_path / "bg" / "ground.jpg"), cv2.cvtColor(skdata.coffee(), cv2.COLOR_RGB2BGR))
+    cfg = tmp_path / "train.toml"
+    cfg.write_text(f"""
+[[data]]
+format = "copy_paste"
+root = "{tmp_path / 'objects'}"
+backgrounds = "{tmp_path / 'bg'}"
+videos = 5
+frames_per_scene = 12
+[[data]]
+format = "yolo"
+root = "{tmp_path / 'objects'}"
+weight = 0.5
+""")
+    sources = build_sources(load_training_file(cfg), progress=False)
+    assert [s.name for s in sources] == ["copy_paste", "yolo"] and len(sources[0].videos) == 5
+    assert len(sources[0].videos[0]) == 12
+    t, s, b = PairSampler(sources).sample(np.random.default_rng(0))
+    assert t.shape == (128, 128, 3) and s.shape == (256, 256, 3) and np.all((b >= 0) & (b <= 1))
+    cfg.write_text('[[data]]\nformat = "copy_paste"\nroot = "/nonexistent"\n')
+    assert main(["train", "--config", str(cfg), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "data[0].backgrounds: required" in err and "data[0].root: folder not found" in err
+
+
+def test_otb_style_sequences_are_a_training_format(tmp_path):
+    from sim_replay.training_setup import build_sources, load_training_file
+
+    seq = tmp_path / "otb" / "car1"
+    (seq / "img").mkdir(parents=True)
+    for i in range(4):
+        cv2.imwrite(str(seq / "img" / f"{i + 1:04d}.jpg"), np.full((60, 80, 3), 30 * i, np.uint8))
+    (seq / "groundtruth_rect.txt").write_text("10,10,20,20\n11,10,20,20\n12,10,20,20\n13,10,20,20\n")
+    cfg = tmp_path / "t.toml"
+    cfg.write_text(f'[[data]]\nformat = "otb"\nroot = "{tmp_path / "otb"}"\n')
+    (src,) = build_sources(load_training_file(cfg), progress=False)
+    assert len(src.videos) == 1 and len(src.videos[0]) == 4 and src.videos[0].box(3) == (13.0, 10.0, 20.0, 20.0)
+
+
+def test_uav_augmentations_keep_the_box_on_the_object():
+    img = np.zeros((256, 256, 3), np.uint8)
+    img[100:140, 60:200] = 255  # a 140 x 40 bright bar
+    box = np.array([60, 100, 140, 40]) / 256
+    same, b0 = rotate(img, box, 0.0, 0.0)
+    assert np.array_equal(same, img) and np.allclose(b0, box)
+    turned, b90 = rotate(img, box, 90.0, 0.0)
+    assert b90[2] == pytest.approx(box[3], abs=1 / 256) and b90[3] == pytest.approx(box[2], abs=1 / 256)
+    x, y, w, h = (b90 * 256).round().astype(int)
+    assert turned[y + 2:y + h - 2, x + 2:x + w - 2].mean() > 250  # the bar is where the new box says
+    small = low_resolution(img, 0.25)
+    assert small.shape == img.shape and not np.array_equal(small, img)
+    blurred = motion_blur(img, 9, 0.0)
+    assert blurred[120, 58].min() > 0 and blurred[120, 30].max() == 0  # smeared along x, a few pixels
+    assert blurred[97, 120].max() == 0  # not along y
+    rng = np.random.default_rng(0)
+    cfg = UAVAugmentConfig(low_res_prob=1, motion_blur_prob=1, rotate_prob=1)
+    out, b = augment_search(img, box, cfg, rng)
+    assert out.shape == img.shape and np.all((b >= 0) & (b <= 1)) and b[2] > 0 and b[3] > 0
+    assert UAVAugmentConfig(low_res_prob=1.5).problems() and UAVAugmentConfig(rotate_max_deg=0).problems()
+    assert not UAVAugmentConfig().active and not UAVAugmentConfig().problems()
+    assert "sampling.uav.motion_blur_prob" in " ".join(
+        TrainConfig(sampling=SamplingConfig(uav=UAVAugmentConfig(motion_blur_prob=-1))).problems())
+
+
+def test_pairs_with_uav_augmentation_and_large_motion():
+    frames = [np.full((240, 320, 3), 90, np.uint8) for _ in range(6)]
+    for i, f in enumerate(frames):
+        f[100:130, 100 + 5 * i:130 + 5 * i] = (255, 0, 0)
+    video = InMemoryVideo("v", frames, [(100 + 5 * i, 100, 30, 30) for i in range(6)])
+    cfg = SamplingConfig(uav=UAVAugmentConfig(low_res_prob=0.5, motion_blur_prob=0.5, rotate_prob=0.5,
+                                              large_motion_prob=1.0))
+    sampler = PairSampler([WeightedSource("v", [video])], cfg)
+    rng = np.random.default_rng(1)
+    offsets = []
+    for _ in range(20):
+        _, s, b = sampler.sample(rng)
+        assert 0 < b[0] + b[2] / 2 < 1 and 0 < b[1] + b[3] / 2 < 1
+        offsets.append(abs(b[0] + b[2] / 2 - 0.5))
+    plain = PairSampler([WeightedSource("v", [video])])
+    rng = np.random.default_rng(1)
+    plain_offsets = [abs(b[0] + b[2] / 2 - 0.5) for b in (plain.sample(rng)[2] for _ in range(20))]
+    assert np.mean(offsets) > np.mean(plain_offsets)  # a larger centre jitter = larger target motion
+
+
+def test_soft_similarity_loss_keeps_the_per_sample_ranking():
+    cos = torch.tensor([[0.990, 0.985, 0.970, 0.97, 0.97, 0.97], [0.97, 0.97, 0.97, 0.985, 0.990, 0.97]])
+    right = torch.tensor([[0.8, 0.5, 0.1, 0.1, 0.1, 0.1], [0.1, 0.1, 0.1, 0.5, 0.8, 0.1]])
+    wrong = right.flip(0)
+    assert float(similarity_loss(right, cos, "soft_ce")) < float(similarity_loss(wrong, cos, "soft_ce"))
+    # A tiny temperature makes the soft target the one-hot: the same value as ce.
+    assert float(similarity_loss(right, cos, "soft_ce", temperature=1e-6)) == pytest.approx(
+        float(similarity_loss(right, cos, "ce")), rel=1e-4)
+    # Gradient descent on the soft loss moves each sample's argmax to its own most similar block.
+    logits = torch.zeros(2, 6, requires_grad=True)
+    opt = torch.optim.SGD([logits], lr=5.0)
+    for _ in range(50):
+        opt.zero_grad()
+        similarity_loss(torch.sigmoid(logits), cos, "soft_ce").backward()
+        opt.step()
+    assert logits.argmax(1).tolist() == [0, 4]
+    with pytest.raises(ValueError, match="temperature"):
+        similarity_loss(right, cos, "soft_ce", temperature=0.0)
+    assert "similarity_temperature" in " ".join(TrainConfig(similarity_temperature=0).problems())
+
+
+def _toy_sampler():
+    rng = np.random.default_rng(0)
+    bg = cv2.resize(rng.integers(0, 255, (24, 32, 3), dtype=np.uint8), (320, 240), interpolation=cv2.INTER_CUBIC)
+    frames, boxes = [], []
+    for i in range(8):
+        f = bg.copy()
+        f[80:110, 100 + 6 * i:130 + 6 * i] = (255, 40, 40)
+        frames.append(f)
+        boxes.append((100 + 6 * i, 80, 30, 30))
+    return PairSampler([WeightedSource("toy", [InMemoryVideo("toy", frames, boxes)])])
+
+
+def _cfg(**kw) -> TrainConfig:
+    base = dict(epochs=2, samples_per_epoch=4, batch_size=2, amp="off", val_pairs=2, log_every=1,
+                similarity_target="paper")
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def test_selection_module_learning_rate_group():
+    t = Trainer(_cfg(optim=OptimConfig(selection_multiplier=2.0)), _toy_sampler())
+    lrs = [g["lr"] for g in t.optimizer.param_groups]
+    assert lrs == pytest.approx([4e-4, 4e-5, 8e-4])
+    mlp = {id(p) for p in t.model.backbone.MLP.parameters()}
+    assert {id(p) for p in t.optimizer.param_groups[2]["params"]} == mlp
+    official = Trainer(_cfg(), _toy_sampler())
+    assert len(official.optimizer.param_groups) == 2
+    assert mlp.isdisjoint({id(p) for p in official.optimizer.param_groups[0]["params"]})
+
+
+def test_fine_tuning_starts_from_a_whole_sglatrack_checkpoint(tmp_path):
+    torch.manual_seed(3)
+    src = build_sglatrack("deit")
+    path = save_checkpoint(src, tmp_path / "start.pth.tar")
+    dst = build_sglatrack("deit")
+    loaded = load_initial_weights(dst, path)
+    assert len(loaded) == len(src.state_dict())
+    for k, v in src.state_dict().items():
+        assert torch.equal(v, dst.state_dict()[k]), k
+
+
+def test_training_in_chunks_continues_where_it_stopped(tmp_path):
+    a = Trainer(_cfg(), _toy_sampler())
+    a.run(tmp_path / "a", progress=False)
+    b = Trainer(_cfg(), _toy_sampler())
+    b.run(tmp_path / "b", progress=False, max_epochs=1)
+    assert b.epoch == 1
+    c = Trainer(_cfg(), _toy_sampler())
+    c.resume(tmp_path / "b" / "last.pth.tar")
+    c.run(tmp_path / "b", progress=False, max_epochs=5)
+    assert c.epoch == 2
+    for k, v in a.model.state_dict().items():
+        assert torch.equal(v, c.model.state_dict()[k]), k
+    assert main(["train", "--out", str(tmp_path / "x"), "--chunk-epochs", "0"]) == 2
+    assert math.isfinite(c.history[-1].val_mean_iou)
