@@ -150,8 +150,8 @@ def _image_size(path: Path) -> tuple[int, int]:
 def read_yolo_boxes(root: Path, min_area_px: float = 64.0) -> list[tuple[Path, np.ndarray]]:
     """Every image of a YOLO-style folder with its boxes in pixels ``(N, 4)`` ``x, y, w, h``.
 
-    Layouts: ``<root>/images/**/<stem>.<ext>`` with ``<root>/labels/**/<stem>.txt`` (the Ultralytics layout),
-    or label files beside the images. A label line is ``class cx cy w h`` normalised to the image (0..1);
+    Layouts: ``.../images/.../<stem>.<ext>`` with ``.../labels/.../<stem>.txt`` (the Ultralytics layout, at any
+    depth under ``root``), or label files beside the images. A label line is ``class cx cy w h`` normalised to the image (0..1);
     boxes smaller than ``min_area_px`` (pixels squared) are left out, images without a label file are skipped.
     A malformed line is an error naming the file and line.
     """
@@ -164,9 +164,10 @@ def read_yolo_boxes(root: Path, min_area_px: float = 64.0) -> list[tuple[Path, n
     out: list[tuple[Path, np.ndarray]] = []
     for img in images:
         rel = img.relative_to(root)
-        candidates = [img.with_suffix(".txt")]
-        if rel.parts and rel.parts[0] == "images":
-            candidates.insert(0, root / "labels" / Path(*rel.parts[1:]).with_suffix(".txt"))
+        # Ultralytics' rule: the label path is the image path with its (last) "images" folder -> "labels".
+        candidates = [root / Path(*rel.parts[:i], "labels", *rel.parts[i + 1:]).with_suffix(".txt")
+                      for i in reversed(range(len(rel.parts) - 1)) if rel.parts[i] == "images"]
+        candidates.append(img.with_suffix(".txt"))
         label = next((c for c in candidates if c.is_file()), None)
         if label is None:
             continue

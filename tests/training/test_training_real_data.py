@@ -29,6 +29,11 @@ def _write_yolo(root, n=3):
         cv2.imwrite(str(root / "images" / "a" / f"im{i}.jpg"), np.full((100, 200, 3), 40 * i, np.uint8))
         (root / "labels" / "a" / f"im{i}.txt").write_text("0 0.5 0.5 0.2 0.4\n3 0.1 0.1 0.01 0.01\n")
     cv2.imwrite(str(root / "images" / "a" / "unlabelled.jpg"), np.zeros((10, 10, 3), np.uint8))
+    # A second set one level down (set/images + set/labels), as several sets in one folder are laid out.
+    (root / "set2" / "images").mkdir(parents=True)
+    (root / "set2" / "labels").mkdir(parents=True)
+    cv2.imwrite(str(root / "set2" / "images" / "b.png"), np.zeros((50, 50, 3), np.uint8))
+    (root / "set2" / "labels" / "b.txt").write_text("1 0.5 0.5 0.5 0.5\n")
 
 
 def test_yolo_image_sets_become_one_frame_videos_in_pixels(tmp_path):
@@ -36,11 +41,12 @@ def test_yolo_image_sets_become_one_frame_videos_in_pixels(tmp_path):
 
     _write_yolo(tmp_path / "y")
     rows = read_yolo_boxes(tmp_path / "y")
-    assert len(rows) == 3  # the unlabelled image is skipped
+    assert len(rows) == 4  # the unlabelled image is skipped
+    assert rows[3][0].name == "b.png" and np.allclose(rows[3][1], [[12.5, 12.5, 25, 25]])
     # 0.5,0.5,0.2,0.4 of a 200 x 100 image -> x 80, y 30, w 40, h 40; the 2 x 1 px box is under min_area.
     np.testing.assert_allclose(rows[0][1], [[80, 30, 40, 40]])
     vids = yolo_videos(tmp_path / "y")
-    assert len(vids) == 3 and len(vids[0]) == 1 and vids[0].box(0) == (80.0, 30.0, 40.0, 40.0)
+    assert len(vids) == 4 and len(vids[0]) == 1 and vids[0].box(0) == (80.0, 30.0, 40.0, 40.0)
     assert vids[0].frame(0).shape == (100, 200, 3)
     (tmp_path / "y" / "labels" / "a" / "im1.txt").write_text("0 0.5 0.5 0.2\n")
     with pytest.raises(UserError, match=r"im1.txt line 1: expected 'class cx cy w h'"):
