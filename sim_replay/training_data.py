@@ -249,3 +249,147 @@ def copy_paste_videos(objects: Sequence[TrainingVideo], backgrounds: Sequence[Pa
 def image_files(root: Path) -> list[Path]:
     """Every image file under ``root`` (recursively, sorted)."""
     return sorted(p for p in Path(root).rglob("*") if p.suffix.lower() in YOLO_IMAGE_SUFFIXES and p.is_file())
+
+
+VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mov")
+
+
+def _read_clip(path: Path, stride: int, max_frames: int, max_width: int) -> list[np.ndarray]:
+    """Every ``stride``-th frame (RGB) of a video file or an image folder, at most ``max_frames``, scaled down
+    to at most ``max_width`` pixels wide."""
+    from app.errors import UserError
+
+    frames: list[np.ndarray] = []
+
+    def keep(bgr: np.ndarray) -> None:
+        h, w = bgr.shape[:2]
+        if w > max_width:
+            bgr = cv2.resize(bgr, (max_width, int(round(h * max_width / w))), interpolation=cv2.INTER_AREA)
+        frames.append(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+
+    if path.is_dir():
+        for i, p in enumerate(image_files(path)):
+            if len(frames) >= max_frames:
+                break
+            if i % stride == 0:
+                keep(cv2.imread(str(p), cv2.IMREAD_COLOR))
+    else:
+        cap = cv2.VideoCapture(str(path))
+        if not cap.isOpened():
+            raise UserError(f"teacher source {path}: not readable as a video")
+        i = 0
+        while len(frames) < max_frames:
+            ok, bgr = cap.read()
+            if not ok:
+                break
+            if i % stride == 0:
+                keep(bgr)
+            i += 1
+        cap.release()
+    if len(frames) < 2:
+        raise UserError(f"teacher source {path}: fewer than 2 frames")
+    return frames
+
+
+def _textured_box(frame: np.ndarray, rng: np.random.Generator, min_px: int, max_px: int,
+                  tries: int = 30) -> Optional[tuple[float, float, float, float]]:
+    """A box around a strong corner with enough texture (grey-level std >= 20) to be worth tracking."""
+    grey = cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY)
+    corners = cv2.goodFeaturesToTrack(grey, 200, 0.05, 10)
+    if corners is None:
+        return None
+    h, w = grey.shape
+    for _ in range(tries):
+        cx, cy = corners[int(rng.integers(len(corners)))].ravel()
+        bw = float(rng.uniform(min_px, max_px))
+        bh = float(np.clip(bw * np.exp(rng.normal(0, 0.35)), min_px, max_px))
+        x, y = cx - bw / 2, cy - bh / 2
+        if x < 0 or y < 0 or x + bw > w or y + bh > h:
+            continue
+        if grey[int(y):int(y + bh), int(x):int(x + bw)].std() >= 20:
+            return (float(x), float(y), bw, bh)
+    return None
+
+
+def teacher_videos(sources: Sequence[Path], make_teacher, *, tracks_per_source: int = 4, track_frames: int = 60,
+                   frame_stride: int = 1, max_frames: int = 600, min_score: float = 0.5, min_track: int = 10,
+                   box_px: tuple[int, int] = (24, 96), max_width: int = 960, seed: int = 0,
+                   cache_dir: Optional[Path] = None, progress: bool = True) -> list[TrainingVideo]:
+    """Pseudo-labelled tracks of arbitrary objects in real, unannotated footage.
+
+    For each source (a video file or a folder of frames) ``tracks_per_source`` start frames are spread over the
+    clip; at each, a textured box around a strong corner is chosen and the teacher tracker (``make_teacher()``,
+    any :class:`tracker.interface.Tracker`, e.g. ``nano``) follows it for up to ``track_frames`` frames. A frame
+    keeps the teacher's box when its score is at least ``min_score``; the track ends after 3 frames below it or
+    when the box leaves the frame; tracks with fewer than ``min_track`` kept boxes are dropped. The boxes are
+    cached per source and settings in ``cache_dir`` (JSON), so the teacher runs once.
+    """
+    from app.errors import UserError
+
+    videos: list[TrainingVideo] = []
+    t0 = time.monotonic()
+    for n_src, src in enumerate(sources):
+        src = Path(src)
+        if not src.exists():
+            raise UserError(f"teacher source not found: {src}")
+        frames = _read_clip(src, frame_stride, max_frames, max_width)
+        stat = src.stat()
+        key = hashlib.sha1(json.dumps([str(src.resolve()), stat.st_mtime_ns, tracks_per_source, track_frames,
+                                       frame_stride, max_frames, min_score, min_track, list(box_px), max_width,
+                                       seed]).encode()).hexdigest()[:12]
+        cached = cache_dir / f"teacher_{src.stem}_{key}.json" if cache_dir else None
+        if cached is not None and cached.is_file():
+            tracks = json.loads(cached.read_text(encoding="utf-8"))
+        else:
+            rng = np.random.default_rng([seed, n_src])
+            tracks = []
+            starts = np.linspace(0, max(0, len(frames) - min_track), tracks_per_source, dtype=int)
+            for start in dict.fromkeys(int(s) for s in starts):
+                box = _textured_box(frames[start], rng, *box_px)
+                if box is None:
+                    continue
+                teacher = make_teacher()
+                try:
+                    teacher.initialize(frames[start], box)
+                except Exception:  # noqa: BLE001 - a teacher refusing a box just yields no track
+                    continue
+                boxes: list[Optional[list[float]]] = [list(box)]
+                low = 0
+                h, w = frames[start].shape[:2]
+                for i in range(start + 1, min(len(frames), start + track_frames)):
+                    r = teacher.track(frames[i])
+                    x, y, bw, bh = r.box_xywh
+                    inside = x >= 0 and y >= 0 and x + bw <= w and y + bh <= h and bw >= 4 and bh >= 4
+                    if r.score >= min_score and inside:
+                        boxes.append([float(v) for v in r.box_xywh])
+                        low = 0
+                    else:
+                        boxes.append(None)
+                        low += 1
+                        if low >= 3 or not inside:
+                            break
+                if sum(b is not None for b in boxes) >= min_track:
+                    tracks.append({"start": start, "boxes": boxes})
+            if cached is not None:
+                cached.parent.mkdir(parents=True, exist_ok=True)
+                cached.write_text(json.dumps(tracks), encoding="utf-8")
+        for k, tr in enumerate(tracks):
+            s = int(tr["start"])
+            clip = frames[s:s + len(tr["boxes"])]
+            enc = [cv2.imencode(".jpg", cv2.cvtColor(f, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 92])[1].tobytes()
+                   for f in clip]
+            videos.append(InMemoryVideo(f"teacher/{src.stem}/{k}", enc, tr["boxes"]))
+        if progress:
+            print(f"\rteacher tracks: {n_src + 1}/{len(sources)} sources, {len(videos)} tracks "
+                  f"({time.monotonic() - t0:.0f} s)", end="", file=sys.stderr, flush=True)
+    if progress:
+        print(file=sys.stderr)
+    return videos
+
+
+def teacher_sources(root: Path) -> list[Path]:
+    """The clips under ``root``: video files and folders that hold image files (each folder one clip)."""
+    root = Path(root)
+    clips = sorted(p for p in root.rglob("*") if p.is_file() and p.suffix.lower() in VIDEO_SUFFIXES)
+    folders = sorted({p.parent for p in image_files(root)})
+    return clips + folders

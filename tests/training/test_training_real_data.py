@@ -244,3 +244,55 @@ def test_training_in_chunks_continues_where_it_stopped(tmp_path):
         assert torch.equal(v, c.model.state_dict()[k]), k
     assert main(["train", "--out", str(tmp_path / "x"), "--chunk-epochs", "0"]) == 2
     assert math.isfinite(c.history[-1].val_mean_iou)
+
+
+def _moving_patch_video(path, n=30):
+    rng = np.random.default_rng(4)
+    bg = cv2.resize(rng.integers(0, 80, (18, 32, 3), dtype=np.uint8), (320, 180), interpolation=cv2.INTER_CUBIC)
+    patch = cv2.cvtColor(cv2.resize(skdata.astronaut()[0:200, 150:350], (40, 40)), cv2.COLOR_RGB2BGR)
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (320, 180))
+    truth = []
+    for i in range(n):
+        f = bg.copy()
+        x, y = 40 + 5 * i, 60 + (i % 10)
+        f[y:y + 40, x:x + 40] = patch
+        vw.write(f)
+        truth.append((x, y, 40, 40))
+    vw.release()
+    return truth
+
+
+def test_teacher_pseudo_labels_follow_real_motion_and_are_cached(tmp_path):
+    from sim_replay.training_data import teacher_sources, teacher_videos
+    from tracker.classical import OpenCVTracker
+
+    clips = tmp_path / "clips"
+    clips.mkdir()
+    truth = _moving_patch_video(clips / "a.avi")
+    calls = []
+
+    def make():
+        calls.append(1)
+        return OpenCVTracker("mil")
+
+    srcs = teacher_sources(clips)
+    assert srcs == [clips / "a.avi"]
+    vids = teacher_videos(srcs, make, tracks_per_source=2, track_frames=20, min_score=0.0, min_track=5,
+                          box_px=(30, 40), cache_dir=tmp_path / "cache", progress=False, seed=1)
+    assert vids and calls
+    for v in vids:
+        kept = [i for i in range(len(v)) if v.box(i) is not None]
+        assert len(kept) >= 5 and v.frame(0).shape == (180, 320, 3)
+    # Boxes on the moving patch move with it (the patch is the only texture that moves).
+    moving = [v for v in vids if v.box(0) and abs(v.box(0)[1] - 70) < 30]
+    assert moving
+    for v in moving:
+        last = max(i for i in range(len(v)) if v.box(i) is not None)
+        assert v.box(last)[0] - v.box(0)[0] > 2 * last
+    n_calls = len(calls)
+    again = teacher_videos(srcs, make, tracks_per_source=2, track_frames=20, min_score=0.0, min_track=5,
+                           box_px=(30, 40), cache_dir=tmp_path / "cache", progress=False, seed=1)
+    assert len(calls) == n_calls  # cached: the teacher did not run again
+    assert [[v.box(i) for i in range(len(v))] for v in again] == [[v.box(i) for i in range(len(v))] for v in vids]
+    with pytest.raises(UserError, match="not found"):
+        teacher_videos([tmp_path / "nope.avi"], make, progress=False)
