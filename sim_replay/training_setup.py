@@ -47,7 +47,7 @@ from tracker.training.trainer import TrainConfig
 #: Sequence layouts read through the benchmark readers (:data:`sim_replay.datasets.FORMATS`, less synthetic).
 SEQUENCE_FORMATS = ("got10k", "lasot", "otb", "uav123", "uav123_10fps", "dtb70", "uavdt", "uavtrack112",
                     "uavtrack112_l", "visdrone")
-DATA_FORMATS = ("synthetic", *SEQUENCE_FORMATS, "trackingnet", "coco", "yolo", "copy_paste")
+DATA_FORMATS = ("synthetic", *SEQUENCE_FORMATS, "trackingnet", "coco", "yolo", "copy_paste", "teacher")
 
 
 @dataclass
@@ -58,7 +58,9 @@ class DataSpec:
     ``first_seed``, ``frames_per_scene``, ``frame_stride`` for ``synthetic`` (seeds >= 1000 by convention);
     ``copy_paste``: ``videos`` videos of ``frames_per_scene`` frames, objects from ``root`` read as
     ``objects_format`` (``yolo`` or a sequence layout), pasted on the images under ``backgrounds``, seed
-    ``first_seed``.
+    ``first_seed``; ``teacher``: clips under ``root`` (videos or image folders) pseudo-labelled by the tracker
+    ``teacher`` (``nano`` needs ``teacher_models``), ``tracks_per_source`` tracks of up to ``frames_per_scene``
+    frames each, kept where the teacher's score is at least ``teacher_min_score``.
     """
 
     format: str
@@ -73,6 +75,10 @@ class DataSpec:
     objects_format: str = "yolo"
     backgrounds: Optional[str] = None
     videos: int = 200
+    teacher: str = "nano"
+    teacher_models: Optional[str] = None
+    teacher_min_score: float = 0.5
+    tracks_per_source: int = 4
 
 
 @dataclass
@@ -127,6 +133,13 @@ def load_training_file(path: Optional[str | Path]) -> TrainingFile:
                 problems.append(f"{k}.backgrounds: folder not found: {d.backgrounds}")
             if d.videos < 1:
                 problems.append(f"{k}.videos: must be >= 1, got {d.videos}")
+        if d.format == "teacher":
+            if d.teacher == "nano" and not d.teacher_models:
+                problems.append(f"{k}.teacher_models: required for teacher nano (the folder of its model files)")
+            if not 0 <= d.teacher_min_score <= 1:
+                problems.append(f"{k}.teacher_min_score: must be in [0, 1], got {d.teacher_min_score}")
+            if d.tracks_per_source < 1:
+                problems.append(f"{k}.tracks_per_source: must be >= 1, got {d.tracks_per_source}")
         if not d.min_area_px >= 0:
             problems.append(f"{k}.min_area_px: must be >= 0, got {d.min_area_px}")
         if not d.weight > 0:
@@ -145,10 +158,22 @@ def load_training_file(path: Optional[str | Path]) -> TrainingFile:
     return tf
 
 
+def _teacher_factory(d: DataSpec) -> Callable[[], Any]:
+    """A function that builds a fresh teacher tracker (checked once here, so a bad model path fails early)."""
+    from tracker.factory import create_tracker
+
+    def make() -> Any:
+        return create_tracker(d.teacher)
+
+    make()
+    return make
+
+
 def build_sources(tf: TrainingFile, progress: bool = True) -> list[Any]:
     """The weighted training sources (:class:`tracker.training.data.WeightedSource`)."""
     from sim_replay.training_data import (benchmark_videos, coco_videos, copy_paste_videos, image_files,
-                                          render_synthetic_videos, trackingnet_videos, yolo_videos)
+                                          render_synthetic_videos, teacher_sources, teacher_videos,
+                                          trackingnet_videos, yolo_videos)
     from tracker.training.data import WeightedSource
 
     def annotated(fmt: str, root: str) -> list[Any]:
@@ -165,6 +190,11 @@ def build_sources(tf: TrainingFile, progress: bool = True) -> list[Any]:
         if d.format == "synthetic":
             videos = render_synthetic_videos(range(d.first_seed, d.first_seed + d.scenes), d.frames_per_scene,
                                              d.frame_stride, Path(tf.cache_dir), progress=progress)
+        elif d.format == "teacher":
+            videos = teacher_videos(teacher_sources(Path(d.root)), _teacher_factory(d),
+                                    tracks_per_source=d.tracks_per_source, track_frames=d.frames_per_scene,
+                                    min_score=d.teacher_min_score, seed=d.first_seed, cache_dir=Path(tf.cache_dir),
+                                    progress=progress)
         elif d.format == "copy_paste":
             videos = copy_paste_videos(annotated(d.objects_format, d.root), image_files(Path(d.backgrounds)),
                                        d.videos, d.first_seed, d.frames_per_scene)
