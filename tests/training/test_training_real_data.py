@@ -296,3 +296,55 @@ def test_teacher_pseudo_labels_follow_real_motion_and_are_cached(tmp_path):
     assert [[v.box(i) for i in range(len(v))] for v in again] == [[v.box(i) for i in range(len(v))] for v in vids]
     with pytest.raises(UserError, match="not found"):
         teacher_videos([tmp_path / "nope.avi"], make, progress=False)
+
+
+def test_candidate_features_match_the_network_run_with_each_fixed_block():
+    from tracker.losses import box_cxcywh_to_xyxy, box_iou, box_xywh_to_xyxy
+    from tracker.training.selection import candidate_features
+
+    torch.manual_seed(0)
+    m = build_sglatrack("deit").eval()
+    sampler = _toy_sampler()
+    b = sampler.batch(3, (0, 0, 0))
+    f = candidate_features(m, b.template, b.search, b.boxes)
+    assert f.mlp_in.shape == (3, 320) and f.cos.shape == (3, 6) and f.iou.shape == (3, 6)
+    gt = box_xywh_to_xyxy(b.boxes).clamp(0, 1)
+    for j, k in enumerate(range(6, 12)):
+        out = m(b.template, b.search, mode="fixed", fixed_block=k)
+        iou, _ = box_iou(box_cxcywh_to_xyxy(out.pred_boxes.view(3, 4)), gt)
+        torch.testing.assert_close(f.iou[:, j], iou, rtol=0, atol=1e-5)
+    m.train()
+    m.backbone.similarity_target = "paper"
+    with torch.no_grad():
+        cos = m(b.template, b.search).backbone.cos_tensor
+    torch.testing.assert_close(f.cos, cos, rtol=0, atol=1e-5)  # the paper's similarity target
+
+
+def test_selection_fit_follows_a_per_sample_target_and_reports_against_fixed_blocks():
+    from tracker.training.selection import CandidateFeatures, SelectionFitConfig, fit_selection
+
+    torch.manual_seed(1)
+    m = build_sglatrack("deit")
+    n = 1200
+    x = 0.05 * torch.randn(n, 320)
+    x[:, :6] = torch.randn(n, 6)
+    best = x[:, :6].argmax(1)  # the best block of a sample is readable from its input
+    iou = torch.full((n, 6), 0.3)
+    iou[torch.arange(n), best] = 0.8
+    cos = 0.98 + 0.01 * F_one_hot(best)
+    feats = CandidateFeatures(x, cos, iou)
+    r = fit_selection(m, feats, SelectionFitConfig(target="accuracy", temperature=0.05, epochs=60, lr=3e-3))
+    assert r.agreement > 0.75 and r.mean_iou_chosen > max(r.mean_iou_fixed.values()) + 0.2
+    assert sum(v > 0.05 for v in r.chosen_blocks.values()) >= 3
+    assert r.mean_iou_oracle == pytest.approx(0.8) and r.heldout_pairs == 300
+    assert r.loss[-1] < r.loss[0]
+    # The fitted MLP is the model's own: the network now picks per sample.
+    with torch.no_grad():
+        picked = m.backbone.MLP(x[900:]).argmax(1)
+    assert (picked == best[900:]).float().mean() > 0.75
+    with pytest.raises(ValueError, match="target"):
+        fit_selection(m, feats, SelectionFitConfig(target="speed"))
+
+
+def F_one_hot(idx):
+    return torch.nn.functional.one_hot(idx, 6).float()
