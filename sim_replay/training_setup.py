@@ -20,6 +20,10 @@ format = "got10k"
 root = "/data/GOT-10k/train"
 weight = 1.0
 
+[selection_fit]               # train --fit-selection: tracker.training.selection.SelectionFitConfig
+target = "accuracy"           # accuracy | similarity
+pairs = 512
+
 [validation]
 scenes = 12                   # held-out random scenes (seeds from 2000) for the held-out pair IoU
 sequences = ["straight_road", "turns", "occlusion_trees"]   # built-in scenarios: tracking AUC per epoch
@@ -42,6 +46,7 @@ import numpy as np
 
 from app.errors import UserError
 from tracker.strict_config import build_dataclass, read_toml
+from tracker.training.selection import SelectionFitConfig
 from tracker.training.trainer import TrainConfig
 
 #: Sequence layouts read through the benchmark readers (:data:`sim_replay.datasets.FORMATS`, less synthetic).
@@ -98,6 +103,7 @@ class TrainingFile:
     train: TrainConfig = field(default_factory=TrainConfig)
     data: list[DataSpec] = field(default_factory=lambda: [DataSpec("synthetic")])
     validation: ValidationSpec = field(default_factory=ValidationSpec)
+    selection_fit: SelectionFitConfig = field(default_factory=SelectionFitConfig)
     cache_dir: str = "results/training_cache"
 
 
@@ -114,7 +120,7 @@ def load_training_file(path: Optional[str | Path]) -> TrainingFile:
         if errors or tf is None:
             raise UserError(f"training configuration {p}: " + "; ".join(errors))
         source = str(p)
-    problems = [f"train.{e}" for e in tf.train.problems()]
+    problems = [f"train.{e}" for e in tf.train.problems()] + tf.selection_fit.problems("selection_fit.")
     for i, d in enumerate(tf.data):
         k = f"data[{i}]"
         if d.format not in DATA_FORMATS:
@@ -163,7 +169,7 @@ def _teacher_factory(d: DataSpec) -> Callable[[], Any]:
     from tracker.factory import create_tracker
 
     def make() -> Any:
-        return create_tracker(d.teacher)
+        return create_tracker(d.teacher, nano_models=d.teacher_models if d.teacher == "nano" else None)
 
     make()
     return make

@@ -28,6 +28,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--resume", action="store_true", help="continue from DIR/last.pth.tar")
     p.add_argument("--chunk-epochs", type=int, metavar="N",
                    help="train at most N epochs in this run, then stop (continue later with --resume)")
+    p.add_argument("--fit-selection", action="store_true",
+                   help="after training, fit the selection module to a per-sample target ([selection_fit] in the "
+                        "configuration); writes DIR/selection_fitted.pth.tar and DIR/selection_fit.json")
     p.add_argument("--export", metavar="FILE", help="after training, write the weights as float16 to FILE")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=run)
@@ -65,7 +68,30 @@ def run(args: argparse.Namespace) -> int:
     trainer.run(out, progress=progress, max_epochs=args.chunk_epochs)
     if trainer.epoch < tf.train.epochs:
         print(f"stopped after epoch {trainer.epoch} of {tf.train.epochs}; continue with --resume")
+    weights = last
+    if args.fit_selection:
+        weights = _fit_selection(trainer.model, sampler, tf.selection_fit, out)
     if args.export:
-        export_weights(last, Path(args.export))
+        export_weights(weights, Path(args.export))
         print(f"weights exported to {args.export}")
     return 0
+
+
+def _fit_selection(model, sampler, cfg, out: Path) -> Path:
+    """The selection-fit stage (:mod:`tracker.training.selection`): report printed and written as JSON."""
+    import json
+
+    from tracker.checkpoint import save_checkpoint
+    from tracker.training.selection import collect_features, fit_selection
+
+    feats = collect_features(model, sampler, cfg.pairs, cfg.seed)
+    report = fit_selection(model, feats, cfg)
+    (out / "selection_fit.json").write_text(json.dumps(report.as_dict(), indent=1), encoding="utf-8")
+    path = save_checkpoint(model, out / "selection_fitted.pth.tar")
+    chosen = ", ".join(f"{k}: {v:.0%}" for k, v in report.chosen_blocks.items() if v)
+    fixed = ", ".join(f"{k}: {v:.3f}" for k, v in report.mean_iou_fixed.items())
+    print(f"selection fit ({report.target}, {report.train_pairs} pairs, {report.heldout_pairs} held out): blocks "
+          f"chosen {chosen}; agreement with the target {report.agreement:.0%}; held-out mean IoU of the chosen "
+          f"block {report.mean_iou_chosen:.3f} (before the fit {report.mean_iou_before:.3f}; fixed blocks {fixed}; "
+          f"oracle {report.mean_iou_oracle:.3f}) -> {path}")
+    return path

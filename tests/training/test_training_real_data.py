@@ -348,3 +348,81 @@ def test_selection_fit_follows_a_per_sample_target_and_reports_against_fixed_blo
 
 def F_one_hot(idx):
     return torch.nn.functional.one_hot(idx, 6).float()
+
+
+def test_teacher_source_from_a_training_file_with_nano(tmp_path, nano_models_dir):
+    from sim_replay.training_setup import build_sources, load_training_file
+
+    clips = tmp_path / "clips"
+    clips.mkdir()
+    _moving_patch_video(clips / "a.avi", n=30)
+    cfg = tmp_path / "t.toml"
+    cfg.write_text(f"""cache_dir = "{tmp_path / 'cache'}"
+[[data]]
+format = "teacher"
+root = "{clips}"
+teacher_models = "{nano_models_dir}"
+tracks_per_source = 2
+frames_per_scene = 20
+""")
+    (src,) = build_sources(load_training_file(cfg), progress=False)
+    assert src.name == "teacher" and src.videos
+    assert all(sum(v.box(i) is not None for i in range(len(v))) >= 10 for v in src.videos)
+    bad = tmp_path / "bad.toml"
+    bad.write_text(f"""[[data]]
+format = "teacher"
+root = "{clips}"
+""")
+    with pytest.raises(UserError, match="teacher_models: required for teacher nano"):
+        load_training_file(bad)
+
+
+def test_train_command_fits_the_selection_and_exports_the_fitted_weights(tmp_path, capsys):
+    import json
+
+    seq = tmp_path / "otb" / "car1"
+    (seq / "img").mkdir(parents=True)
+    rng = np.random.default_rng(0)
+    bg = cv2.resize(rng.integers(0, 255, (24, 32, 3), dtype=np.uint8), (320, 240), interpolation=cv2.INTER_CUBIC)
+    lines = []
+    for i in range(6):
+        f = bg.copy()
+        f[80:110, 100 + 6 * i:130 + 6 * i] = (40, 40, 255)
+        cv2.imwrite(str(seq / "img" / f"{i + 1:04d}.jpg"), f)
+        lines.append(f"{100 + 6 * i},80,30,30")
+    (seq / "groundtruth_rect.txt").write_text("\n".join(lines) + "\n")
+    cfg = tmp_path / "t.toml"
+    cfg.write_text(f"""cache_dir = "{tmp_path / 'cache'}"
+[train]
+epochs = 1
+samples_per_epoch = 4
+batch_size = 2
+amp = "off"
+val_pairs = 2
+[[data]]
+format = "otb"
+root = "{tmp_path / 'otb'}"
+[validation]
+scenes = 1
+sequences = []
+[selection_fit]
+pairs = 16
+epochs = 5
+""")
+    out = tmp_path / "run"
+    assert main(["train", "--config", str(cfg), "--out", str(out), "--quiet", "--fit-selection",
+                 "--export", str(tmp_path / "w.pth.tar")]) == 0
+    text = capsys.readouterr().out
+    assert "selection fit (accuracy, 12 pairs, 4 held out)" in text
+    report = json.loads((out / "selection_fit.json").read_text())
+    assert set(report["mean_iou_fixed"]) == {str(k) for k in range(6, 12)}
+    fitted = torch.load(out / "selection_fitted.pth.tar", weights_only=True)["net"]
+    last = torch.load(out / "last.pth.tar", weights_only=True)["net"]
+    exported = torch.load(tmp_path / "w.pth.tar", weights_only=True)["net"]
+    assert not torch.equal(fitted["backbone.MLP.fc1.weight"], last["backbone.MLP.fc1.weight"])
+    assert torch.equal(fitted["box_head.conv1_ctr.0.weight"], last["box_head.conv1_ctr.0.weight"])
+    assert torch.equal(exported["backbone.MLP.fc1.weight"].float(), fitted["backbone.MLP.fc1.weight"].half().float())
+    cfg.write_text(cfg.read_text().replace('pairs = 16', 'pairs = 2\ntarget = "speed"'))
+    assert main(["train", "--config", str(cfg), "--out", str(tmp_path / "run2")]) == 2
+    err = capsys.readouterr().err
+    assert "selection_fit.pairs: must be >= 8" in err and "selection_fit.target" in err
