@@ -96,8 +96,9 @@ def choose_tracker(name: Optional[str] = None, checkpoint: Optional[str] = None,
     shipped = project_weights() if config.variant == "deit" else None
     if name in (None, "sglatrack") and checkpoint is None and shipped is not None:
         name, checkpoint = "sglatrack", str(shipped)
-        note = ("tracker: SGLATrack-DeiT* with the project's weights (trained on synthetic aerial scenes only; "
-                "for real footage pass --checkpoint CKPT, or --tracker nano --nano-models DIR)")
+        from tracker.weights import SHIPPED_WEIGHTS_SUMMARY
+
+        note = f"tracker: SGLATrack-DeiT* with the project's weights ({SHIPPED_WEIGHTS_SUMMARY})"
     if name is None:
         from tracker.classical import available_classical_trackers
 

@@ -7,6 +7,7 @@ import json
 from tracker.complexity import count_complexity
 from tracker.models import get_variant
 from tracker.names import VARIANT_NAMES
+from tracker.weights import PROJECT_WEIGHTS, SHIPPED_WEIGHTS_SUMMARY
 
 PAPER = {"deit": (5.81, 1.68, 7.98, 2.39), "vit": (5.81, 1.68, 7.98, 2.39), "eva": (4.15, 1.20, 5.76, 1.73)}
 
@@ -25,7 +26,9 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps({"variant": args.variant, "layer_adaptive": adaptive.as_dict(), "full": full.as_dict(),
                           "paper": {"layer_adaptive_params_M": paper[0], "layer_adaptive_gmacs": paper[1],
-                                    "full_params_M": paper[2], "full_gmacs": paper[3]}}, indent=2))
+                                    "full_params_M": paper[2], "full_gmacs": paper[3]},
+                          "shipped_weights": {"file": PROJECT_WEIGHTS.name, "variant": "deit",
+                                              "summary": SHIPPED_WEIGHTS_SUMMARY}}, indent=2))
         return 0
     print(get_variant(args.variant).description)
     print(f"{'path':<32}{'params':>12}{'MACs':>10}{'paper':>18}")
@@ -35,4 +38,5 @@ def run(args: argparse.Namespace) -> int:
         print(f"{label:<32}{c.params / 1e6:>10.2f} M{c.macs / 1e9:>8.2f} G{pp:>10.2f} M / {pm:.2f} G")
     print("MACs counted thop-style (no attention matmuls), batch 1, template 128 px + search 256 px;"
           " parameters of the modules that run, positional embeddings excluded.")
+    print(f"Shipped weights ({PROJECT_WEIGHTS.name}, deit): {SHIPPED_WEIGHTS_SUMMARY}.")
     return 0

@@ -13,6 +13,7 @@ import argparse
 from tracker.names import BACKEND_NAMES, INFERENCE_MODES, TRACKER_NAMES, VARIANT_NAMES
 from tracker.sglatrack_config import SGLATrackConfig
 from tracker.spec import TrackerSpec, choose_tracker
+from tracker.weights import SHIPPED_WEIGHTS_SUMMARY
 
 _DEFAULTS = SGLATrackConfig()
 
@@ -26,7 +27,7 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
                         "with the project's weights; else the best classical tracker)")
     g.add_argument("--checkpoint", metavar="CKPT",
                    help="SGLATrack weights file (official {'net': ...} format; default: the project's weights, "
-                        "trained on synthetic aerial scenes only)")
+                        f"{SHIPPED_WEIGHTS_SUMMARY})")
     g.add_argument("--nano-models", metavar="DIR",
                    help="folder with NanoTrack's nanotrack_backbone_sim.onnx and nanotrack_head_sim.onnx (for "
                         "--tracker nano; not shipped)")
