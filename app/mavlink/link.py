@@ -38,7 +38,7 @@ from app.mavlink.gimbal import GimbalControl
 from app.mavlink.modes import AutopilotKind, PX4_MAIN_AUTO, custom_mode_for, px4_split_custom_mode
 from app.mavlink.safety import GateStatus, evaluate_gate, follow_mode_for, is_airborne
 from app.mavlink.setpoints import VelocitySetpoint, clamp_setpoint, encode_velocity_setpoint
-from app.mavlink.signing import load_signing_key
+from app.mavlink.signing import install_verify_first_signing, load_signing_key, signing_timestamp_now
 from app.mavlink.telemetry import Telemetry, update_telemetry
 
 log = logging.getLogger(__name__)
@@ -108,7 +108,8 @@ class AutopilotLink:
                 enc.signing.sign_outgoing = True
                 enc.signing.allow_unsigned_callback = lambda _mav, _msg_id: accept
                 enc.signing.link_id = (cfg.signing.link_id + i) % 256
-                enc.signing.timestamp = int((max(time.time(), 1420070400) - 1420070400) * 100_000)
+                enc.signing.timestamp = signing_timestamp_now()
+            install_verify_first_signing(self.encoder)  # the parser: verify, then advance stream timestamps
         self.stats = LinkStats()
         self._send_lock = threading.Lock()
         self._state_lock = threading.RLock()

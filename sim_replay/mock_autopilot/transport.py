@@ -14,6 +14,7 @@ import time
 from typing import Any, Callable
 
 from app.mavlink._pymavlink import mavutil
+from app.mavlink.signing import install_verify_first_signing
 from sim_replay.mock_autopilot.config import FaultConfig
 
 log = logging.getLogger(__name__)
@@ -71,6 +72,7 @@ class MockLink:
         """Sign everything sent; reject unsigned input unless ``accept_unsigned``."""
         self.conn.setup_signing(key, sign_outgoing=True,
                                 allow_unsigned_callback=(lambda _m, _i: True) if accept_unsigned else None)
+        install_verify_first_signing(self.conn.mav)  # verify first, then advance the stream timestamp
 
     def send(self, msg: Any) -> None:
         """Pack ``msg`` with this link's sequence number (and signature) and send it through the faults."""
