@@ -110,6 +110,10 @@ class FollowLoop:
         self.gimbal_errors = 0
         self._gimbal_warned = False
         self._image_size: Optional[tuple[int, int]] = None  # (width, height) px of the last frame
+        self.last_select_error: Optional[str] = None
+        if link is not None and link.cfg.camera_tracking.enabled:
+            # ground-station selections are ACKed with the tracker's real outcome (see _gcs_events)
+            link.camera_tracking.defer_selection_acks(self.config.camera_timeout_s + 0.5)
 
     # ------------------------------------------------------------------ inputs
     def _link_telemetry(self, camera_ok: bool) -> VehicleTelemetry:
@@ -117,15 +121,29 @@ class FollowLoop:
                                  math.radians(self.config.fixed_camera_pitch_deg))
 
     def select_target(self, frame: Frame, box_xywh: tuple[float, float, float, float], source: str = "command line") -> bool:
-        """Start tracking ``box_xywh`` (pixels) in ``frame``. Returns False (and reports ERROR) if rejected."""
+        """Start tracking ``box_xywh`` (pixels) in ``frame``. Returns False (and reports ERROR) if rejected;
+        :attr:`last_select_error` then says why. A rejected box leaves the previous target (if any) tracked."""
+        error = self._start_tracking(frame, box_xywh, source)
+        self.last_select_error = error
+        return error is None
+
+    def _start_tracking(self, frame: Frame, box_xywh: tuple[float, float, float, float], source: str) -> Optional[str]:
         try:
             self.tracker.initialize(frame.image, box_xywh)
         except TrackerInputError as exc:
-            log.warning("target selection from %s rejected: %s", source, exc)
-            self._set_tracking_status("ERROR", None, frame)
+            error = str(exc)
+        except Exception as exc:  # a tracker that cannot start on a box is a rejected request, never a crash
+            log.exception("tracker %s failed to start on %s", getattr(self.tracker, "name", "?"), box_xywh)
+            error = f"tracker failed to start: {type(exc).__name__}: {exc}"
+        else:
+            error = None
+        if error is not None:
+            log.warning("target selection from %s rejected: %s", source, error)
+            if not self.tracking:
+                self._set_tracking_status("ERROR", None, frame)
             if self.recorder:
-                self.recorder.event(frame.timestamp_s, "select_rejected", str(exc), box_xywh=list(box_xywh))
-            return False
+                self.recorder.event(frame.timestamp_s, "select_rejected", error, box_xywh=list(box_xywh))
+            return error
         if self.follower.state in (FollowState.ACQUIRING, FollowState.FOLLOWING, FollowState.COASTING, FollowState.LOST):
             self.follower.stop(frame.timestamp_s, "new target selected")
         self.tracking = True
@@ -134,7 +152,7 @@ class FollowLoop:
         if self.recorder:
             self.recorder.event(frame.timestamp_s, "select", f"from {source}", box_xywh=list(box_xywh))
         self._statustext(f"tracking target from {source}")
-        return True
+        return None
 
     def stop_target(self, t_s: float, reason: str) -> None:
         """Stop tracking and following (the link brakes once and goes silent)."""
@@ -149,18 +167,23 @@ class FollowLoop:
     def _gcs_events(self, frame: Frame) -> None:
         if self.link is None or not self.link.cfg.camera_tracking.enabled:
             return
-        q = self.link.camera_tracking.events
+        server = self.link.camera_tracking
+        q = server.events
         while not q.empty():
             ev = q.get_nowait()
             h, w = frame.image.shape[:2]
             src = f"ground station {ev.source_system}"
-            if isinstance(ev, TrackRectangleRequest):
-                box = (ev.top_left_x * w, ev.top_left_y * h, (ev.bottom_right_x - ev.top_left_x) * w,
-                       (ev.bottom_right_y - ev.top_left_y) * h)
-                self.select_target(frame, box, src)
-            elif isinstance(ev, TrackPointRequest):
-                side = 2 * ev.radius * w if ev.radius > 0 else self.config.point_box_size_px
-                self.select_target(frame, (ev.x * w - side / 2, ev.y * h - side / 2, side, side), src)
+            if isinstance(ev, (TrackRectangleRequest, TrackPointRequest)):
+                if not server.take(ev):
+                    continue  # not taken in time: the ground station got TEMPORARILY_REJECTED already
+                if isinstance(ev, TrackRectangleRequest):
+                    box = (ev.top_left_x * w, ev.top_left_y * h, (ev.bottom_right_x - ev.top_left_x) * w,
+                           (ev.bottom_right_y - ev.top_left_y) * h)
+                else:
+                    side = 2 * ev.radius * w if ev.radius > 0 else self.config.point_box_size_px
+                    box = (ev.x * w - side / 2, ev.y * h - side / 2, side, side)
+                accepted = self.select_target(frame, box, src)
+                server.resolve(ev, accepted, self.last_select_error or "")
             elif isinstance(ev, StopTrackingRequest):
                 self.stop_target(frame.timestamp_s, f"stop requested by {src}")
 

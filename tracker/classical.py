@@ -10,13 +10,14 @@ cannot re-centre their search on a given box, so ``prior_box`` is not used (``pr
 """
 from __future__ import annotations
 
+import logging
 import time
 from typing import Callable, Optional, Sequence
 
 import cv2
 import numpy as np
 
-from tracker.errors import TrackerError
+from tracker.errors import TrackerError, TrackerInputError
 from tracker.interface import Tracker, TrackResult, validate_box, validate_frame
 
 
@@ -35,6 +36,12 @@ def _factory(name: str) -> Optional[Callable[[], object]]:
 
 
 CLASSICAL_TRACKERS: tuple[str, ...] = ("mil", "kcf", "csrt")
+
+#: Smallest box side (pixels, after clipping to the frame) a classical tracker starts on: OpenCV's MIL
+#: never returns from ``init`` on a box of 4 x 4 px or less (measured with OpenCV 5.1).
+MIN_BOX_SIDE_PX = 8
+
+log = logging.getLogger(__name__)
 
 
 def available_classical_trackers() -> list[str]:
@@ -73,13 +80,33 @@ class OpenCVTracker(Tracker):
         self._template: Optional[np.ndarray] = None
 
     def initialize(self, frame: np.ndarray, box_xywh: Sequence[float]) -> None:
+        """Start on ``box_xywh`` (pixels), clipped to the frame first.
+
+        Raises :class:`TrackerInputError` when the clipped box is smaller than :data:`MIN_BOX_SIDE_PX` on a
+        side or OpenCV refuses to start on it (MIL needs room around the box for its training samples: a box
+        covering nearly the whole frame is refused). The previous target, if any, stays tracked then.
+        """
         frame = validate_frame(frame)
-        x, y, w, h = validate_box(box_xywh, frame.shape, "init box")
-        self._impl = self._create()
-        rect = (int(round(x)), int(round(y)), max(1, int(round(w))), max(1, int(round(h))))
-        self._impl.init(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR), rect)
-        self._box = (x, y, w, h)
-        self._template = _patch(frame, self._box)
+        box = validate_box(box_xywh, frame.shape, "init box")
+        H, W = frame.shape[:2]
+        x0, y0 = max(0.0, box[0]), max(0.0, box[1])
+        x1, y1 = min(float(W), box[0] + box[2]), min(float(H), box[1] + box[3])
+        if x1 - x0 < MIN_BOX_SIDE_PX or y1 - y0 < MIN_BOX_SIDE_PX:
+            raise TrackerInputError(f"init box {tuple(box)} covers only {x1 - x0:g}x{y1 - y0:g} px of the {W}x{H} "
+                                    f"frame; the {self.name.upper()} tracker needs at least "
+                                    f"{MIN_BOX_SIDE_PX}x{MIN_BOX_SIDE_PX} px")
+        clipped = (x0, y0, x1 - x0, y1 - y0)
+        rect = (int(round(x0)), int(round(y0)), max(1, int(round(x1 - x0))), max(1, int(round(y1 - y0))))
+        impl = self._create()
+        try:
+            impl.init(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR), rect)
+        except cv2.error as exc:
+            why = (getattr(exc, "err", "") or str(exc).strip().splitlines()[-1]).strip()
+            raise TrackerInputError(f"the {self.name.upper()} tracker cannot start on init box {tuple(box)} in the "
+                                    f"{W}x{H} frame ({why})") from None
+        self._impl = impl
+        self._box = clipped
+        self._template = _patch(frame, clipped)
 
     def track(self, frame: np.ndarray, prior_box: Optional[Sequence[float]] = None) -> TrackResult:
         self._require_initialized(self._impl is not None)
@@ -88,7 +115,11 @@ class OpenCVTracker(Tracker):
         if prior_box is not None:
             validate_box(prior_box, frame.shape, "prior_box")
         t1 = time.perf_counter()
-        ok, rect = self._impl.update(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
+        try:
+            ok, rect = self._impl.update(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
+        except cv2.error as exc:  # OpenCV gave up on this frame: a tracking failure, not a crash
+            log.warning("%s tracker update failed: %s", self.name.upper(), str(exc).strip().splitlines()[-1])
+            ok, rect = False, None
         t2 = time.perf_counter()
         score = 0.0
         if ok:

@@ -7,6 +7,13 @@ becomes an event on :attr:`CameraTrackingServer.events` (a ``queue.Queue``). The
 tracker's state with :meth:`set_status`; CAMERA_TRACKING_IMAGE_STATUS is published at the interval the
 ground station sets with MAV_CMD_SET_MESSAGE_INTERVAL. Only configured ground-station system ids may
 command; others get MAV_RESULT_DENIED.
+
+The ACK of a target selection (TRACK_RECTANGLE / TRACK_POINT) must say whether tracking really started.
+Without a consumer of :attr:`CameraTrackingServer.events` the server ACKs a well-formed request at once
+(ACCEPTED); once the follow loop has called :meth:`CameraTrackingServer.defer_selection_acks`, the ACK is
+sent by the loop through :meth:`CameraTrackingServer.resolve` after the tracker tried the box: ACCEPTED, or
+DENIED together with a STATUSTEXT from the camera component giving the reason. A request the loop did not
+take within ``selection_ack_timeout_s`` (no camera frame) is answered TEMPORARILY_REJECTED.
 """
 from __future__ import annotations
 
@@ -45,6 +52,7 @@ class TrackRectangleRequest:
     bottom_right_y: float
     source_system: int
     source_component: int
+    request_id: int = 0
 
 
 @dataclass(frozen=True)
@@ -56,6 +64,7 @@ class TrackPointRequest:
     radius: float
     source_system: int
     source_component: int
+    request_id: int = 0
 
 
 @dataclass(frozen=True)
@@ -67,6 +76,12 @@ class StopTrackingRequest:
 
 
 TrackingEvent = TrackRectangleRequest | TrackPointRequest | StopTrackingRequest
+SelectionRequest = TrackRectangleRequest | TrackPointRequest
+
+_COMMAND_OF = {TrackRectangleRequest: mav.MAV_CMD_CAMERA_TRACK_RECTANGLE, TrackPointRequest: mav.MAV_CMD_CAMERA_TRACK_POINT}
+#: STATUSTEXT carries 50 characters; longer texts go in chunks (MAVLink 2 ``id`` / ``chunk_seq``).
+_STATUSTEXT_CHUNK = 50
+_STATUSTEXT_MAX_CHUNKS = 4
 
 
 def _normalised(*values: float) -> bool:
@@ -91,6 +106,66 @@ class CameraTrackingServer:
         self._next_status_s = 0.0
         self.denied_commands = 0
         self.accepted_commands = 0
+        self.selection_ack_timeout_s = 1.0
+        self._defer = False
+        self._pending: dict[int, tuple[SelectionRequest, float]] = {}
+        self._next_request_id = 1
+        self._next_text_id = 1
+
+    def defer_selection_acks(self, timeout_s: float = 1.0) -> None:
+        """From now on a target selection is ACKed by :meth:`resolve` (the consumer's real outcome), or
+        TEMPORARILY_REJECTED when nobody took it within ``timeout_s`` seconds."""
+        with self._lock:
+            self._defer = True
+            self.selection_ack_timeout_s = float(timeout_s)
+
+    def take(self, request: TrackingEvent) -> bool:
+        """Claim a selection request before acting on it; False when it already timed out (skip it)."""
+        if not isinstance(request, (TrackRectangleRequest, TrackPointRequest)) or not self._defer:
+            return True
+        with self._lock:
+            return self._pending.pop(request.request_id, None) is not None
+
+    def resolve(self, request: TrackingEvent, accepted: bool, reason: str = "") -> None:
+        """Send the final ACK of a deferred selection (after :meth:`take`): ACCEPTED, or DENIED plus a
+        STATUSTEXT ``tracking request denied: <reason>`` to the requester."""
+        if not isinstance(request, (TrackRectangleRequest, TrackPointRequest)) or not self._defer:
+            return
+        command = _COMMAND_OF[type(request)]
+        if accepted:
+            self.accepted_commands += 1
+            result = mav.MAV_RESULT_ACCEPTED
+        else:
+            self.denied_commands += 1
+            result = mav.MAV_RESULT_DENIED
+            self.send_statustext(f"tracking request denied: {reason}", mav.MAV_SEVERITY_WARNING)
+        self._send(self.encoder.command_ack_encode(command, result, 0, 0, request.source_system,
+                                                   request.source_component))
+
+    def send_statustext(self, text: str, severity: int) -> None:
+        """STATUSTEXT from the camera component; texts over 50 characters are sent in chunks."""
+        data = text.encode("utf-8")
+        chunks = [data[i:i + _STATUSTEXT_CHUNK] for i in range(0, len(data), _STATUSTEXT_CHUNK)]
+        chunks = chunks[:_STATUSTEXT_MAX_CHUNKS] or [b""]
+        text_id = 0
+        if len(chunks) > 1:
+            with self._lock:
+                text_id = self._next_text_id
+                self._next_text_id = self._next_text_id % 65535 + 1
+        for seq, chunk in enumerate(chunks):
+            self._send(self.encoder.statustext_encode(severity, chunk, text_id, seq))
+
+    def _expire(self, now_s: float) -> None:
+        with self._lock:
+            expired = [rid for rid, (_, deadline) in self._pending.items() if now_s >= deadline]
+            requests = [self._pending.pop(rid)[0] for rid in expired]
+        for request in requests:
+            self.denied_commands += 1
+            log.warning("camera tracking: %s not taken within %.1f s (no camera frame)", type(request).__name__,
+                        self.selection_ack_timeout_s)
+            self.send_statustext("tracking request not started: no camera frame", mav.MAV_SEVERITY_WARNING)
+            self._send(self.encoder.command_ack_encode(_COMMAND_OF[type(request)], mav.MAV_RESULT_TEMPORARILY_REJECTED,
+                                                       0, 0, request.source_system, request.source_component))
 
     # ---------------------------------------------------------------- app side
     def set_status(self, status: TrackingStatus, box: tuple[float, float, float, float] | None = None) -> None:
@@ -130,7 +205,9 @@ class CameraTrackingServer:
             self.cfg.resolution_v, 0, flags, 0, b"", 0, 0)
 
     def periodic(self, now_s: float) -> None:
-        """Publish the status when its interval is due (called by the link's I/O thread)."""
+        """Publish the status when its interval is due and expire untaken selections (link's I/O thread)."""
+        if self._pending:
+            self._expire(now_s)
         interval = self._interval_s
         if interval is None or now_s < self._next_status_s:
             return
@@ -148,6 +225,8 @@ class CameraTrackingServer:
             self._ack(msg, mav.MAV_RESULT_DENIED)
             return
         result = self._dispatch(msg)
+        if result is None:  # a deferred selection: the consumer ACKs it (resolve) or it expires
+            return
         if result == mav.MAV_RESULT_ACCEPTED:
             self.accepted_commands += 1
         self._ack(msg, result)
@@ -157,7 +236,7 @@ class CameraTrackingServer:
         elif cmd == mav.MAV_CMD_REQUEST_CAMERA_INFORMATION and result == mav.MAV_RESULT_ACCEPTED:
             self._send(self.camera_information())
 
-    def _dispatch(self, msg: Any) -> int:
+    def _dispatch(self, msg: Any) -> int | None:
         cmd, src = msg.command, (msg.get_srcSystem(), msg.get_srcComponent())
         p1, p2, p3, p4 = msg.param1, msg.param2, msg.param3, msg.param4
         if cmd == mav.MAV_CMD_CAMERA_TRACK_RECTANGLE:
@@ -166,14 +245,14 @@ class CameraTrackingServer:
                 return mav.MAV_RESULT_DENIED
             with self._lock:
                 self._box, self._point, self._mode = (p1, p2, p3, p4), None, mav.CAMERA_TRACKING_MODE_RECTANGLE
-            return self._emit(TrackRectangleRequest(p1, p2, p3, p4, *src))
+            return self._emit_selection(TrackRectangleRequest(p1, p2, p3, p4, *src, request_id=self._request_id()))
         if cmd == mav.MAV_CMD_CAMERA_TRACK_POINT:
             if not _normalised(p1, p2, p3):
                 log.warning("camera tracking: TRACK_POINT (%s, %s, r=%s) is not normalised", p1, p2, p3)
                 return mav.MAV_RESULT_DENIED
             with self._lock:
                 self._point, self._box, self._mode = (p1, p2, p3), None, mav.CAMERA_TRACKING_MODE_POINT
-            return self._emit(TrackPointRequest(p1, p2, p3, *src))
+            return self._emit_selection(TrackPointRequest(p1, p2, p3, *src, request_id=self._request_id()))
         if cmd == mav.MAV_CMD_CAMERA_STOP_TRACKING:
             with self._lock:
                 self._box, self._point, self._mode = None, None, mav.CAMERA_TRACKING_MODE_NONE
@@ -197,6 +276,24 @@ class CameraTrackingServer:
         if cmd == mav.MAV_CMD_REQUEST_CAMERA_INFORMATION:
             return mav.MAV_RESULT_ACCEPTED
         return mav.MAV_RESULT_UNSUPPORTED
+
+    def _request_id(self) -> int:
+        with self._lock:
+            rid = self._next_request_id
+            self._next_request_id += 1
+            return rid
+
+    def _emit_selection(self, event: SelectionRequest) -> int | None:
+        if not self._defer:
+            return self._emit(event)
+        with self._lock:
+            self._pending[event.request_id] = (event, time.monotonic() + self.selection_ack_timeout_s)
+        result = self._emit(event)
+        if result != mav.MAV_RESULT_ACCEPTED:
+            with self._lock:
+                self._pending.pop(event.request_id, None)
+            return result
+        return None
 
     def _emit(self, event: TrackingEvent) -> int:
         try:
