@@ -24,6 +24,8 @@ from sim_replay.mock_autopilot.dynamics import GimbalModel, MultirotorModel, Veh
 from sim_replay.mock_autopilot.personality import (EXTERNAL, LAND, PX4_OBL_ACTIONS, TAKEOFF, decode_param,
                                                    encode_param, personality)
 from sim_replay.mock_autopilot.transport import FaultInjector, MockLink
+from sim_replay.mock_autopilot.validation import (MAX_TAKEOFF_ALT_M, MIN_MESSAGE_INTERVAL_S, as_int, finite,
+                                                  param_in_range)
 
 log = logging.getLogger(__name__)
 
@@ -117,6 +119,8 @@ class MockAutopilot:
         self.commands_seen: deque[tuple[float, int, int]] = deque(maxlen=2000)
         self.events: deque[tuple[float, str]] = deque(maxlen=1000)
         self.unsupported_messages = 0
+        self.tick_errors = 0
+        self.rejected_inputs = 0
         self._ext_velocity_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self._ext_yaw_rate = 0.0
         self._ext_yaw_target: float | None = None
@@ -169,6 +173,7 @@ class MockAutopilot:
             try:
                 self.tick()
             except Exception:  # keep the vehicle alive whatever a peer sends
+                self.tick_errors += 1
                 log.exception("mock autopilot: error in simulation loop")
             time.sleep(0.002)
 
@@ -340,7 +345,11 @@ class MockAutopilot:
         handler = self._HANDLERS.get(msg.get_type())
         if handler is None:
             return
-        handler(self, msg, link)
+        try:
+            handler(self, msg, link)
+        except Exception:  # one bad message must not stop the others of this tick (counted: tests expect 0)
+            self.tick_errors += 1
+            log.exception("mock autopilot: error handling %s", msg.get_type())
 
     def _on_command_long(self, msg: Any, link: MockLink) -> None:
         params = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7]
@@ -354,13 +363,18 @@ class MockAutopilot:
         self.commands_seen.append((self.clock.now_s(), command, msg.get_srcSystem()))
         handler = self._COMMANDS.get(command)
         result = mav.MAV_RESULT_UNSUPPORTED if handler is None else handler(self, p, msg, link)
+        if result == mav.MAV_RESULT_DENIED:
+            self.rejected_inputs += 1
         ack = self._encoder.command_ack_encode(command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
         link.send(ack)
 
     # ------------------------------------------------------------------ commands
     def _cmd_arm(self, p: list[float], msg: Any, link: MockLink) -> int:
-        if p[0] < 0.5:
-            if not self.model.state.on_ground and int(p[1]) != _FORCE_DISARM_MAGIC:
+        arm = as_int(p[0], 0, 1)
+        if arm is None:  # ArduPilot and PX4 take exactly 1 (arm) or 0 (disarm)
+            return mav.MAV_RESULT_DENIED
+        if arm == 0:
+            if not self.model.state.on_ground and as_int(p[1], 0, 65535) != _FORCE_DISARM_MAGIC:
                 self._statustext("Disarm refused: vehicle is flying", mav.MAV_SEVERITY_WARNING)
                 return mav.MAV_RESULT_FAILED
             self.armed = False
@@ -395,6 +409,10 @@ class MockAutopilot:
             alt = (p[6] - self.home[2]) if math.isfinite(p[6]) else dflt
             if alt <= 0.5:
                 alt = dflt
+        if not finite(alt) or alt > MAX_TAKEOFF_ALT_M:
+            self._statustext(f"Takeoff altitude {alt:g} m refused", mav.MAV_SEVERITY_WARNING)
+            return mav.MAV_RESULT_DENIED
+        if self.p.kind is AutopilotKind.PX4:
             self._set_mode("TAKEOFF", source="command")
         self._takeoff_alt_m = float(alt)
         self.events.append((self.clock.now_s(), f"takeoff to {alt:.1f} m"))
@@ -404,6 +422,8 @@ class MockAutopilot:
         return self._set_mode(self.p.land_mode, source="command")
 
     def _cmd_set_mode(self, p: list[float], msg: Any, link: MockLink) -> int:
+        if as_int(p[0], 0, 255) is None or as_int(p[1], 0, 2 ** 32 - 1) is None or as_int(p[2], 0, 255) is None:
+            return mav.MAV_RESULT_DENIED
         custom = self.p.decode_set_mode(p[1], p[2])
         return self._set_mode(self.p.name_of(custom), source="command")
 
@@ -411,7 +431,10 @@ class MockAutopilot:
         self._set_mode(self.p.name_of(int(msg.custom_mode)), source="command")
 
     def _cmd_message_interval(self, p: list[float], msg: Any, link: MockLink) -> int:
-        name = self._message_name(int(p[0]))
+        msg_id = as_int(p[0], 0, 2 ** 24 - 1)
+        if msg_id is None or not finite(p[1]):
+            return mav.MAV_RESULT_DENIED
+        name = self._message_name(msg_id)
         if name is None or name not in self.cfg.telemetry_rates_hz:
             return mav.MAV_RESULT_DENIED if name is None else mav.MAV_RESULT_UNSUPPORTED
         if p[1] < 0:
@@ -420,12 +443,15 @@ class MockAutopilot:
             rate = self.cfg.telemetry_rates_hz[name]
             self._intervals[name] = 1.0 / rate if rate > 0 else None
         else:
-            self._intervals[name] = p[1] / 1e6
+            self._intervals[name] = max(p[1] / 1e6, MIN_MESSAGE_INTERVAL_S)
         self._next_due.pop(name, None)
         return mav.MAV_RESULT_ACCEPTED
 
     def _cmd_request_message(self, p: list[float], msg: Any, link: MockLink) -> int:
-        name = self._message_name(int(p[0]))
+        msg_id = as_int(p[0], 0, 2 ** 24 - 1)
+        if msg_id is None:
+            return mav.MAV_RESULT_DENIED
+        name = self._message_name(msg_id)
         if name == "PARAM_VALUE":
             return mav.MAV_RESULT_UNSUPPORTED
         builder = self._BUILDERS.get(name or "")
@@ -448,7 +474,9 @@ class MockAutopilot:
     def _cmd_gimbal_configure(self, p: list[float], msg: Any, link: MockLink) -> int:
         if self.cfg.gimbal.protocol != "v2":
             return mav.MAV_RESULT_UNSUPPORTED
-        sysid, compid = int(p[0]), int(p[1])
+        sysid, compid = as_int(p[0], -3, 255), as_int(p[1], -3, 255)
+        if sysid is None or compid is None:
+            return mav.MAV_RESULT_DENIED
         if sysid == -3:
             self._gimbal_primary = None
         elif sysid == -2:
@@ -475,18 +503,26 @@ class MockAutopilot:
             return mav.MAV_RESULT_UNSUPPORTED
         if not self._gimbal_allowed(msg):
             return mav.MAV_RESULT_DENIED
-        self._gimbal_pitchyaw(math.radians(p[0]), math.radians(p[1]), math.radians(p[2]), math.radians(p[3]),
-                              int(p[4]))
+        flags = as_int(p[4], 0, 2 ** 32 - 1)
+        if flags is None or any(math.isinf(v) for v in p[:4]):  # NaN means "no change"; infinity is an error
+            return mav.MAV_RESULT_DENIED
+        self._gimbal_pitchyaw(math.radians(p[0]), math.radians(p[1]), math.radians(p[2]), math.radians(p[3]), flags)
         return mav.MAV_RESULT_ACCEPTED
 
     def _on_gimbal_set_pitchyaw(self, msg: Any, link: MockLink) -> None:
+        if any(math.isinf(v) for v in (msg.pitch, msg.yaw, msg.pitch_rate, msg.yaw_rate)):
+            self.rejected_inputs += 1
+            return
         if self.cfg.gimbal.protocol == "v2" and self._gimbal_allowed(msg):
             self._gimbal_pitchyaw(msg.pitch, msg.yaw, msg.pitch_rate, msg.yaw_rate, int(msg.flags))
 
     def _cmd_mount_control(self, p: list[float], msg: Any, link: MockLink) -> int:
         if self.cfg.gimbal.protocol == "none":
             return mav.MAV_RESULT_UNSUPPORTED
-        if int(p[6]) not in (0, mav.MAV_MOUNT_MODE_MAVLINK_TARGETING):
+        mode = as_int(p[6], 0, 255)
+        if mode is None or not finite(p[0], p[2]):
+            return mav.MAV_RESULT_DENIED
+        if mode not in (0, mav.MAV_MOUNT_MODE_MAVLINK_TARGETING):
             return mav.MAV_RESULT_UNSUPPORTED
         self.gimbal.set_angles(math.radians(p[0]), math.radians(p[2]))
         return mav.MAV_RESULT_ACCEPTED
@@ -538,6 +574,10 @@ class MockAutopilot:
             vn, ve = msg.vx, msg.vy
         yaw_rate = 0.0 if mask & mav.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE else float(msg.yaw_rate)
         yaw_target = None if mask & mav.POSITION_TARGET_TYPEMASK_YAW_IGNORE else float(msg.yaw)
+        if uses_velocity and not finite(vn, ve, msg.vz, yaw_rate, 0.0 if yaw_target is None else yaw_target):
+            # ArduPilot and PX4 ignore a setpoint with a non-finite field in use: it is logged, not applied
+            uses_velocity = False
+            self.rejected_inputs += 1
         if self.p.kind is AutopilotKind.PX4 and uses_velocity:
             if self._offboard_last is None or now - self._offboard_last > 0.5:
                 self._offboard_signal_start = now
@@ -584,7 +624,12 @@ class MockAutopilot:
     def _on_param_set(self, msg: Any, link: MockLink) -> None:
         if msg.param_id in self._params:
             is_int = self._params[msg.param_id][1]
-            self._params[msg.param_id] = (decode_param(self.p.kind, msg.param_value, msg.param_type), is_int)
+            value = decode_param(self.p.kind, msg.param_value, msg.param_type)
+            if param_in_range(msg.param_id, value, is_int):
+                self._params[msg.param_id] = (value, is_int)
+            else:  # refused: the reply carries the unchanged value, as ArduPilot and PX4 do
+                self.rejected_inputs += 1
+                self._statustext(f"Param {msg.param_id} = {value!r} out of range", mav.MAV_SEVERITY_WARNING)
             link.send(self._param_value(msg.param_id))
 
     # ------------------------------------------------------------------ telemetry
