@@ -18,7 +18,7 @@ from typing import Any, Callable
 
 from app.mavlink._pymavlink import mav
 from app.mavlink.geometry import body_to_ned_xy, euler_to_quaternion, wrap_pi
-from app.mavlink.modes import AutopilotKind
+from app.mavlink.modes import PX4_MAIN_AUTO, AutopilotKind
 from sim_replay.mock_autopilot.config import MockConfig
 from sim_replay.mock_autopilot.dynamics import GimbalModel, MultirotorModel, VehicleState
 from sim_replay.mock_autopilot.personality import (EXTERNAL, LAND, PX4_OBL_ACTIONS, TAKEOFF, decode_param,
@@ -422,8 +422,11 @@ class MockAutopilot:
         return self._set_mode(self.p.land_mode, source="command")
 
     def _cmd_set_mode(self, p: list[float], msg: Any, link: MockLink) -> int:
-        if as_int(p[0], 0, 255) is None or as_int(p[1], 0, 2 ** 32 - 1) is None or as_int(p[2], 0, 255) is None:
+        main = as_int(p[1], 0, 2 ** 32 - 1 if self.p.kind is AutopilotKind.ARDUPILOT else 255)
+        if main is None:
             return mav.MAV_RESULT_DENIED
+        if self.p.kind is AutopilotKind.PX4 and main == PX4_MAIN_AUTO and as_int(p[2], 0, 255) is None:
+            return mav.MAV_RESULT_DENIED  # param3 (the AUTO sub-mode) is read only then
         custom = self.p.decode_set_mode(p[1], p[2])
         return self._set_mode(self.p.name_of(custom), source="command")
 
