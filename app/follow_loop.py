@@ -117,7 +117,7 @@ class FollowLoop:
 
     # ------------------------------------------------------------------ inputs
     def _link_telemetry(self, camera_ok: bool) -> VehicleTelemetry:
-        return vehicle_telemetry(self.link.telemetry, self.link.follow_mode, self.link.cfg.link_timeout_s, camera_ok,
+        return vehicle_telemetry(self.link.telemetry, self.link.follow_mode, self.link.heartbeat_overdue_s, camera_ok,
                                  math.radians(self.config.fixed_camera_pitch_deg))
 
     def select_target(self, frame: Frame, box_xywh: tuple[float, float, float, float], source: str = "command line") -> bool:
@@ -219,15 +219,19 @@ class FollowLoop:
             self._last_track = result
         t1 = time.monotonic()
         telemetry = self._telemetry(camera_ok)
-        mode_ok = telemetry.pilot_mode_ok and telemetry.link_ok
-        if (self.tracking and mode_ok and not self._mode_ok_prev
-                and self.follower.state in (FollowState.IDLE, FollowState.ABORTED)):
-            if self.link is not None:
-                self.link.start_following()
-            self.follower.start(t)
-            if self.recorder:
-                self.recorder.event(t, "engage", "follow engaged: target tracked and vehicle in the follow mode")
-        self._mode_ok_prev = mode_ok
+        if telemetry.link_ok:
+            # Engage on an *entry* into the follow mode (or a new target selection, which clears
+            # _mode_ok_prev). While the link is down the last mode seen is kept: coming back in the same
+            # mode after a link loss is not an entry, so following never re-engages by itself.
+            mode_ok = telemetry.pilot_mode_ok
+            if (self.tracking and mode_ok and not self._mode_ok_prev
+                    and self.follower.state in (FollowState.IDLE, FollowState.ABORTED)):
+                if self.link is not None:
+                    self.link.start_following()
+                self.follower.start(t)
+                if self.recorder:
+                    self.recorder.event(t, "engage", "follow engaged: target tracked and vehicle in the follow mode")
+            self._mode_ok_prev = mode_ok
         box = result.box_xywh if result is not None else None
         score = result.score if result is not None else 0.0
         image_size = (frame.image.shape[1], frame.image.shape[0]) if frame is not None else self._image_size

@@ -108,7 +108,10 @@ class FlightResult:
 
 def replay_link_config(url: str, control: ControlConfig, **overrides: Any) -> LinkConfig:
     """The link configuration of a simulated flight: limits from ``control``, telemetry at the replay rates
-    (pose every frame), a 2 s setpoint timeout (the paced simulation may run slower than real time)."""
+    (pose every frame), a 2 s setpoint timeout (the paced simulation may run slower than real time) and a
+    1 s HEARTBEAT margin: the paced mock is held while the app computes a frame, so its HEARTBEATs pause
+    for as long as a slow frame takes (a real autopilot's would not)."""
+    overrides.setdefault("heartbeat_margin_s", 1.0)
     return link_config_for(url, control, stream_rates_hz=dict(REPLAY_STREAM_RATES_HZ), setpoint_timeout_s=2.0,
                            **overrides)
 

@@ -65,7 +65,8 @@ class LinkReplayConfig:
         speedup: the mock's maximum simulated-time rate (it is paced to the frames anyway).
         heartbeat_rate_hz: the mock's HEARTBEAT rate (simulated Hz); high so that a slow tracker (seconds of
             real time per simulated second) does not look like a lost link to the app.
-        link_timeout_s: the app's link timeout (real seconds without HEARTBEAT).
+        link_timeout_s: the app's link timeout (real seconds without HEARTBEAT), also its HEARTBEAT margin, so
+            that a slow tracker holding the paced mock never counts as a link loss.
         setup_timeout_s: limit (real seconds) for the mock, the link and the gimbal to be ready.
     """
 
@@ -205,7 +206,8 @@ def _start_vehicle(config: LinkReplayConfig, control: ControlConfig, height_m: f
     url = f"udpout:127.0.0.1:{port}"
     try:
         link = AutopilotLink.connect(url, replay_link_config(url, control, discovery_timeout_s=config.setup_timeout_s,
-                                                             link_timeout_s=config.link_timeout_s))
+                                                             link_timeout_s=config.link_timeout_s,
+                                                             heartbeat_margin_s=config.link_timeout_s))
     except BaseException:
         mock.stop()
         raise

@@ -109,6 +109,7 @@ class CameraTrackingServer:
         self.selection_ack_timeout_s = 1.0
         self._defer = False
         self._pending: dict[int, tuple[SelectionRequest, float]] = {}
+        self._expired: set[int] = set()
         self._next_request_id = 1
         self._next_text_id = 1
 
@@ -120,16 +121,23 @@ class CameraTrackingServer:
             self.selection_ack_timeout_s = float(timeout_s)
 
     def take(self, request: TrackingEvent) -> bool:
-        """Claim a selection request before acting on it; False when it already timed out (skip it)."""
-        if not isinstance(request, (TrackRectangleRequest, TrackPointRequest)) or not self._defer:
+        """Claim a selection request before acting on it; False when it already timed out (skip it).
+        Requests not received from the wire (``request_id`` 0, e.g. put on the queue by a simulation) are
+        always taken."""
+        if not isinstance(request, (TrackRectangleRequest, TrackPointRequest)) or request.request_id == 0:
             return True
         with self._lock:
-            return self._pending.pop(request.request_id, None) is not None
+            self._pending.pop(request.request_id, None)
+            if request.request_id in self._expired:
+                self._expired.discard(request.request_id)
+                return False
+            return True
 
     def resolve(self, request: TrackingEvent, accepted: bool, reason: str = "") -> None:
         """Send the final ACK of a deferred selection (after :meth:`take`): ACCEPTED, or DENIED plus a
         STATUSTEXT ``tracking request denied: <reason>`` to the requester."""
-        if not isinstance(request, (TrackRectangleRequest, TrackPointRequest)) or not self._defer:
+        if not isinstance(request, (TrackRectangleRequest, TrackPointRequest)) or not self._defer \
+                or request.request_id == 0:
             return
         command = _COMMAND_OF[type(request)]
         if accepted:
@@ -159,6 +167,7 @@ class CameraTrackingServer:
         with self._lock:
             expired = [rid for rid, (_, deadline) in self._pending.items() if now_s >= deadline]
             requests = [self._pending.pop(rid)[0] for rid in expired]
+            self._expired.update(expired)
         for request in requests:
             self.denied_commands += 1
             log.warning("camera tracking: %s not taken within %.1f s (no camera frame)", type(request).__name__,

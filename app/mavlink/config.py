@@ -85,6 +85,11 @@ class LinkConfig:
 
     ``url`` is any pymavlink connection string: ``udpin:0.0.0.0:14550``, ``udpout:127.0.0.1:14550``,
     ``tcp:127.0.0.1:5760``, or a serial device ``/dev/ttyAMA0`` (with ``baud``).
+
+    Link loss: the autopilot's HEARTBEAT is *overdue* (the link counts as lost) once it is later than its
+    expected arrival (last HEARTBEAT + the measured interval) by ``heartbeat_missed_allowed`` more
+    intervals plus ``heartbeat_margin_s`` seconds, and never later than ``link_timeout_s`` (also the bound
+    until the interval is measured). At 4 Hz that is 1.0 s.
     """
 
     url: str = "udpin:0.0.0.0:14550"
@@ -96,6 +101,8 @@ class LinkConfig:
     heartbeat_rate_hz: float = 1.0
     discovery_timeout_s: float = 30.0
     link_timeout_s: float = 2.0
+    heartbeat_missed_allowed: int = 2
+    heartbeat_margin_s: float = 0.25
     command_timeout_s: float = 1.0
     command_retries: int = 3
     stream_rates_hz: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_STREAM_RATES_HZ))
@@ -142,6 +149,10 @@ def validate_link_config(cfg: LinkConfig) -> None:
     _check_positive("", cfg, ("baud", "heartbeat_rate_hz", "discovery_timeout_s", "link_timeout_s",
                               "command_timeout_s", "setpoint_timeout_s"))
     _check_positive("", cfg, ("airborne_min_relative_alt_m",), allow_zero=True)
+    _check_positive("", cfg, ("heartbeat_margin_s",))
+    if (isinstance(cfg.heartbeat_missed_allowed, bool) or not isinstance(cfg.heartbeat_missed_allowed, int)
+            or not 0 <= cfg.heartbeat_missed_allowed <= 100):
+        raise _fail("heartbeat_missed_allowed", cfg.heartbeat_missed_allowed, "must be an integer 0..100")
     if isinstance(cfg.command_retries, bool) or not isinstance(cfg.command_retries, int) or cfg.command_retries < 0:
         raise _fail("command_retries", cfg.command_retries, "must be an integer >= 0")
     if not isinstance(cfg.stream_rates_hz, dict):

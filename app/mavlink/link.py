@@ -14,6 +14,10 @@ Safety rules implemented here:
   silence: the autopilot's own timeout (GUID_TIMEOUT / COM_OF_LOSS_T) stays the last safety net;
 * a mode change by the pilot, disarm, landing or link loss while following ends following at once
   (an ``aborted`` :class:`FollowEvent`); it resumes only after an explicit :meth:`start_following`;
+* link loss = the autopilot's HEARTBEAT is overdue (:attr:`AutopilotLink.heartbeat_overdue_s`: expected
+  arrival from the measured interval plus a margin, at most ``link_timeout_s``): from then on no setpoint
+  is sent (the gate is closed for the next one), and one zero-velocity setpoint is sent at detection as a
+  best-effort brake (the uplink may still work when only the downlink failed);
 * the link never arms, takes off or changes mode by itself; :attr:`simulation` offers those commands
   for simulation tools only.
 """
@@ -125,6 +129,7 @@ class AutopilotLink:
         self._last_fresh_s: float | None = None
         self._braked = True
         self._last_bad_log_s = 0.0
+        self._heartbeat_arrivals: deque[float] = deque(maxlen=9)  # time.monotonic() of autopilot HEARTBEATs
         self.events: "queue.Queue[FollowEvent]" = queue.Queue(maxsize=1000)
         self.sent_setpoints: deque[SentSetpoint] = deque(maxlen=10000)
         self.stream_results: dict[str, str] = {}
@@ -212,12 +217,33 @@ class AutopilotLink:
         return follow_mode_for(self._telemetry, self.cfg.follow_mode)
 
     @property
+    def heartbeat_interval_s(self) -> float | None:
+        """Measured interval of the autopilot's HEARTBEATs (median of the last 8, real seconds), or None
+        before three have arrived."""
+        with self._state_lock:
+            times = list(self._heartbeat_arrivals)
+        if len(times) < 3:
+            return None
+        gaps = sorted(b - a for a, b in zip(times, times[1:]))
+        return gaps[len(gaps) // 2]
+
+    @property
+    def heartbeat_overdue_s(self) -> float:
+        """HEARTBEAT age (seconds) from which the link counts as lost: the measured interval times
+        ``1 + heartbeat_missed_allowed`` plus ``heartbeat_margin_s``, at most ``link_timeout_s``."""
+        interval = self.heartbeat_interval_s
+        if interval is None:
+            return self.cfg.link_timeout_s
+        return min(self.cfg.link_timeout_s, interval * (1 + self.cfg.heartbeat_missed_allowed)
+                   + self.cfg.heartbeat_margin_s)
+
+    @property
     def link_alive(self) -> bool:
-        """True while autopilot HEARTBEATs arrive within ``link_timeout_s``."""
-        return self.telemetry.heartbeat_age_s <= self.cfg.link_timeout_s
+        """True while the autopilot's HEARTBEAT is not overdue (:attr:`heartbeat_overdue_s`)."""
+        return self.telemetry.heartbeat_age_s <= self.heartbeat_overdue_s
 
     def _conditions(self) -> GateStatus:
-        return evaluate_gate(self.telemetry, self.cfg.follow_mode, self.cfg.link_timeout_s,
+        return evaluate_gate(self.telemetry, self.cfg.follow_mode, self.heartbeat_overdue_s,
                              self.cfg.airborne_min_relative_alt_m)
 
     @property
@@ -361,7 +387,7 @@ class AutopilotLink:
         t = self.telemetry
         if t.autopilot is not AutopilotKind.PX4 or t.mode == "OFFBOARD" or not t.armed:
             return False
-        if t.heartbeat_age_s > self.cfg.link_timeout_s or not is_airborne(t, self.cfg.airborne_min_relative_alt_m):
+        if t.heartbeat_age_s > self.heartbeat_overdue_s or not is_airborne(t, self.cfg.airborne_min_relative_alt_m):
             return False
         self._put_setpoint(VelocitySetpoint(0.0, 0.0, 0.0, 0.0), "offer")
         return True
@@ -474,6 +500,8 @@ class AutopilotLink:
                     w.msg = msg
                     w.event.set()
         if mtype == "HEARTBEAT":
+            with self._state_lock:
+                self._heartbeat_arrivals.append(time.monotonic())
             self._discovered.set()
         if mtype in ("HEARTBEAT", "EXTENDED_SYS_STATE"):
             self._check_abort()
@@ -498,8 +526,13 @@ class AutopilotLink:
             self.stats.heartbeats_sent += 1
         with self._state_lock:
             if self._engaged:
-                if self.telemetry.heartbeat_age_s > self.cfg.link_timeout_s:
-                    self._end_following("aborted", f"link lost: no HEARTBEAT for more than {self.cfg.link_timeout_s} s")
+                age, overdue = self.telemetry.heartbeat_age_s, self.heartbeat_overdue_s
+                if age > overdue:
+                    # best effort: the uplink may still work when only the downlink failed
+                    self._put_setpoint(VelocitySetpoint(0.0, 0.0, 0.0, 0.0), "brake")
+                    self._braked = True
+                    self._end_following("aborted", f"link lost: no HEARTBEAT for {age:.2f} s (overdue after "
+                                                   f"{overdue:.2f} s)")
                 elif (not self._braked and self._last_fresh_s is not None
                       and now - self._last_fresh_s > self.cfg.setpoint_timeout_s):
                     age = now - self._last_fresh_s

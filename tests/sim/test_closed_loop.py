@@ -45,7 +45,9 @@ def test_link_cut_stops_the_app_and_the_vehicle_brakes(straight_road, tmp_path):
     assert r.states[cut - 1] == "following"
     aborted = _first(r.states, {"aborted"}, cut)
     assert aborted > 0, "the app never noticed the link cut"
-    assert (aborted - cut) / FPS < 4.0  # link timeout (3 s real) while the flight runs at about real time
+    # HEARTBEAT overdue (3 intervals + the replay's 1 s margin, about 1.75 s real) while the flight runs at
+    # about real time or slower
+    assert (aborted - cut) / FPS < 2.5
     rec = read_record(tmp_path / "record.jsonl")
     assert not any(f["sent"]["setpoint"] for f in rec.frames[aborted:])
     # ArduPilot stops the vehicle GUID_TIMEOUT (3 s) after the last velocity command it received.
