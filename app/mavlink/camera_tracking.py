@@ -240,7 +240,7 @@ class CameraTrackingServer:
             self.accepted_commands += 1
         self._ack(msg, result)
         if cmd == mav.MAV_CMD_REQUEST_MESSAGE and result == mav.MAV_RESULT_ACCEPTED:
-            self._send(self.camera_information() if int(msg.param1) == mav.MAVLINK_MSG_ID_CAMERA_INFORMATION
+            self._send(self.camera_information() if msg.param1 == mav.MAVLINK_MSG_ID_CAMERA_INFORMATION
                        else self.status_message())
         elif cmd == mav.MAV_CMD_REQUEST_CAMERA_INFORMATION and result == mav.MAV_RESULT_ACCEPTED:
             self._send(self.camera_information())
@@ -267,7 +267,9 @@ class CameraTrackingServer:
                 self._box, self._point, self._mode = None, None, mav.CAMERA_TRACKING_MODE_NONE
             return self._emit(StopTrackingRequest(*src))
         if cmd == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
-            if int(p1) != mav.MAVLINK_MSG_ID_CAMERA_TRACKING_IMAGE_STATUS:
+            if not (math.isfinite(p1) and math.isfinite(p2)):
+                return mav.MAV_RESULT_DENIED
+            if p1 != mav.MAVLINK_MSG_ID_CAMERA_TRACKING_IMAGE_STATUS:
                 return mav.MAV_RESULT_UNSUPPORTED
             if p2 < 0:
                 self._interval_s = None
@@ -279,7 +281,9 @@ class CameraTrackingServer:
             self._next_status_s = 0.0
             return mav.MAV_RESULT_ACCEPTED
         if cmd == mav.MAV_CMD_REQUEST_MESSAGE:
-            wanted = int(p1)
+            if not math.isfinite(p1):
+                return mav.MAV_RESULT_DENIED
+            wanted = p1
             ok = wanted in (mav.MAVLINK_MSG_ID_CAMERA_INFORMATION, mav.MAVLINK_MSG_ID_CAMERA_TRACKING_IMAGE_STATUS)
             return mav.MAV_RESULT_ACCEPTED if ok else mav.MAV_RESULT_UNSUPPORTED
         if cmd == mav.MAV_CMD_REQUEST_CAMERA_INFORMATION:

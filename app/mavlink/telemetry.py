@@ -77,10 +77,30 @@ class Telemetry:
         return "UNKNOWN" if self.landed_state is None else LANDED_STATE_NAMES.get(self.landed_state, "UNKNOWN")
 
 
+#: Fields that must be finite for a message to be used (a NaN or infinite attitude, position or gimbal
+#: quaternion is dropped as a whole, like an autopilot drops a non-finite setpoint; the previous values stay).
+_FINITE_FIELDS = {"ATTITUDE": ("roll", "pitch", "yaw", "yawspeed"),
+                  "ATTITUDE_QUATERNION": ("q1", "q2", "q3", "q4", "yawspeed"),
+                  "LOCAL_POSITION_NED": ("x", "y", "z", "vx", "vy", "vz"),
+                  "GIMBAL_DEVICE_ATTITUDE_STATUS": ("q",)}
+
+
+def _finite_fields(msg: Any, names: tuple[str, ...]) -> bool:
+    for name in names:
+        value = getattr(msg, name)
+        values = value if isinstance(value, (list, tuple)) else (value,)
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
+            return False
+    return True
+
+
 def update_telemetry(t: Telemetry, msg: Any, now_s: float | None = None) -> Telemetry | None:
-    """A new snapshot with ``msg`` (from the autopilot) applied, or ``None`` if the message is not telemetry."""
+    """A new snapshot with ``msg`` (from the autopilot) applied, or ``None`` if the message is not telemetry
+    (or carries a non-finite value in a field that is used, see ``_FINITE_FIELDS``)."""
     now = time.monotonic() if now_s is None else now_s
     kind = msg.get_type()
+    if kind in _FINITE_FIELDS and not _finite_fields(msg, _FINITE_FIELDS[kind]):
+        return None
     if kind == "HEARTBEAT":
         hb = decode_heartbeat(msg)
         return replace(t, autopilot=hb.kind, vehicle_type=hb.vehicle_type, mode=hb.mode, custom_mode=hb.custom_mode,

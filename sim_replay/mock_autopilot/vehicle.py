@@ -427,7 +427,7 @@ class MockAutopilot:
             return mav.MAV_RESULT_DENIED
         if self.p.kind is AutopilotKind.PX4 and main == PX4_MAIN_AUTO and as_int(p[2], 0, 255) is None:
             return mav.MAV_RESULT_DENIED  # param3 (the AUTO sub-mode) is read only then
-        custom = self.p.decode_set_mode(p[1], p[2])
+        custom = self.p.decode_set_mode(main, p[2] if main == PX4_MAIN_AUTO else 0.0)
         return self._set_mode(self.p.name_of(custom), source="command")
 
     def _on_set_mode(self, msg: Any, link: MockLink) -> None:
@@ -478,7 +478,7 @@ class MockAutopilot:
         if self.cfg.gimbal.protocol != "v2":
             return mav.MAV_RESULT_UNSUPPORTED
         sysid, compid = as_int(p[0], -3, 255), as_int(p[1], -3, 255)
-        if sysid is None or compid is None:
+        if sysid is None or compid is None or (sysid >= 0 and compid < 0):
             return mav.MAV_RESULT_DENIED
         if sysid == -3:
             self._gimbal_primary = None
