@@ -6,8 +6,10 @@ One call of :meth:`FollowLoop.process` handles one frame. The loop
   STOP_TRACKING) or from :meth:`FollowLoop.select_target` (``--init-box``);
 * runs the tracker, with the Kalman prediction as ``prior_box`` while coasting or when the target moves fast;
 * engages following when a target is tracked and the pilot has put the vehicle in the follow mode
-  (GUIDED / OFFBOARD); a pilot mode change aborts it (the control state machine's ``aborted``) and only a new
-  entry into the follow mode re-engages it;
+  (GUIDED / OFFBOARD); a pilot mode change or a link loss aborts it (the control state machine's ``aborted``)
+  and only a new entry into the follow mode or a new ground-station selection re-engages it (never the link
+  coming back by itself);
+* answers a ground station's selection with the tracker's real outcome (ACCEPTED, or DENIED plus a reason);
 * sends a velocity + yaw-rate setpoint (and gimbal command) only when the controller produced one this frame;
   when the follow logic says "send nothing" it tells the link to brake once and go silent;
 * reports state transitions as STATUSTEXT and the tracking state as CAMERA_TRACKING_IMAGE_STATUS;

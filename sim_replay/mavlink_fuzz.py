@@ -53,7 +53,9 @@ CAMERA_COMMANDS = (mav.MAV_CMD_CAMERA_TRACK_RECTANGLE, mav.MAV_CMD_CAMERA_TRACK_
 
 @dataclass
 class FuzzReport:
-    """Outcome of one fuzz run: what was sent and handled, and every invariant that broke."""
+    """Outcome of one fuzz run: frames sent (by message), messages the endpoint received during the run
+    (``handled``; for the loop this includes the mock's own telemetry), hostile inputs refused, setpoints
+    checked, and every invariant that broke (``problems``)."""
 
     endpoint: str
     frames_sent: int
