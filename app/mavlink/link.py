@@ -370,6 +370,8 @@ class AutopilotLink:
             gate = self.can_command
             if not gate.ok:
                 self.stats.setpoints_refused += 1
+                if self._engaged and not self._abort_if_link_lost():  # detected here first: end following now
+                    self._check_abort()
                 return False
             self._engaged = True
             self._braked = False
@@ -506,6 +508,18 @@ class AutopilotLink:
         if mtype in ("HEARTBEAT", "EXTENDED_SYS_STATE"):
             self._check_abort()
 
+    def _abort_if_link_lost(self) -> bool:
+        """While following: if the HEARTBEAT is overdue, brake once (best effort: the uplink may still work
+        when only the downlink failed) and end following. Returns whether the link is lost."""
+        with self._state_lock:
+            age, overdue = self.telemetry.heartbeat_age_s, self.heartbeat_overdue_s
+            if not self._engaged or age <= overdue:
+                return False
+            self._put_setpoint(VelocitySetpoint(0.0, 0.0, 0.0, 0.0), "brake")
+            self._braked = True
+            self._end_following("aborted", f"link lost: no HEARTBEAT for {age:.2f} s (overdue after {overdue:.2f} s)")
+            return True
+
     def _check_abort(self) -> None:
         with self._state_lock:
             if not self._engaged:
@@ -525,16 +539,9 @@ class AutopilotLink:
                                                                            mav.MAV_STATE_ACTIVE, 3))
             self.stats.heartbeats_sent += 1
         with self._state_lock:
-            if self._engaged:
-                age, overdue = self.telemetry.heartbeat_age_s, self.heartbeat_overdue_s
-                if age > overdue:
-                    # best effort: the uplink may still work when only the downlink failed
-                    self._put_setpoint(VelocitySetpoint(0.0, 0.0, 0.0, 0.0), "brake")
-                    self._braked = True
-                    self._end_following("aborted", f"link lost: no HEARTBEAT for {age:.2f} s (overdue after "
-                                                   f"{overdue:.2f} s)")
-                elif (not self._braked and self._last_fresh_s is not None
-                      and now - self._last_fresh_s > self.cfg.setpoint_timeout_s):
+            if self._engaged and not self._abort_if_link_lost():
+                if (not self._braked and self._last_fresh_s is not None
+                        and now - self._last_fresh_s > self.cfg.setpoint_timeout_s):
                     age = now - self._last_fresh_s
                     if self.brake():
                         self._emit(FollowEvent("brake", f"no fresh setpoint for {age:.2f} s", now))
