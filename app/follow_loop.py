@@ -6,8 +6,10 @@ One call of :meth:`FollowLoop.process` handles one frame. The loop
   STOP_TRACKING) or from :meth:`FollowLoop.select_target` (``--init-box``);
 * runs the tracker, with the Kalman prediction as ``prior_box`` while coasting or when the target moves fast;
 * engages following when a target is tracked and the pilot has put the vehicle in the follow mode
-  (GUIDED / OFFBOARD); a pilot mode change aborts it (the control state machine's ``aborted``) and only a new
-  entry into the follow mode re-engages it;
+  (GUIDED / OFFBOARD); a pilot mode change or a link loss aborts it (the control state machine's ``aborted``)
+  and only a new entry into the follow mode or a new ground-station selection re-engages it (never the link
+  coming back by itself);
+* answers a ground station's selection with the tracker's real outcome (ACCEPTED, or DENIED plus a reason);
 * sends a velocity + yaw-rate setpoint (and gimbal command) only when the controller produced one this frame;
   when the follow logic says "send nothing" it tells the link to brake once and go silent;
 * reports state transitions as STATUSTEXT and the tracking state as CAMERA_TRACKING_IMAGE_STATUS;
@@ -110,22 +112,40 @@ class FollowLoop:
         self.gimbal_errors = 0
         self._gimbal_warned = False
         self._image_size: Optional[tuple[int, int]] = None  # (width, height) px of the last frame
+        self.last_select_error: Optional[str] = None
+        if link is not None and link.cfg.camera_tracking.enabled:
+            # ground-station selections are ACKed with the tracker's real outcome (see _gcs_events)
+            link.camera_tracking.defer_selection_acks(self.config.camera_timeout_s + 0.5)
 
     # ------------------------------------------------------------------ inputs
     def _link_telemetry(self, camera_ok: bool) -> VehicleTelemetry:
-        return vehicle_telemetry(self.link.telemetry, self.link.follow_mode, self.link.cfg.link_timeout_s, camera_ok,
+        return vehicle_telemetry(self.link.telemetry, self.link.follow_mode, self.link.heartbeat_overdue_s, camera_ok,
                                  math.radians(self.config.fixed_camera_pitch_deg))
 
     def select_target(self, frame: Frame, box_xywh: tuple[float, float, float, float], source: str = "command line") -> bool:
-        """Start tracking ``box_xywh`` (pixels) in ``frame``. Returns False (and reports ERROR) if rejected."""
+        """Start tracking ``box_xywh`` (pixels) in ``frame``. Returns False (and reports ERROR) if rejected;
+        :attr:`last_select_error` then says why. A rejected box leaves the previous target (if any) tracked."""
+        error = self._start_tracking(frame, box_xywh, source)
+        self.last_select_error = error
+        return error is None
+
+    def _start_tracking(self, frame: Frame, box_xywh: tuple[float, float, float, float], source: str) -> Optional[str]:
         try:
             self.tracker.initialize(frame.image, box_xywh)
         except TrackerInputError as exc:
-            log.warning("target selection from %s rejected: %s", source, exc)
-            self._set_tracking_status("ERROR", None, frame)
+            error = str(exc)
+        except Exception as exc:  # a tracker that cannot start on a box is a rejected request, never a crash
+            log.exception("tracker %s failed to start on %s", getattr(self.tracker, "name", "?"), box_xywh)
+            error = f"tracker failed to start: {type(exc).__name__}: {exc}"
+        else:
+            error = None
+        if error is not None:
+            log.warning("target selection from %s rejected: %s", source, error)
+            if not self.tracking:
+                self._set_tracking_status("ERROR", None, frame)
             if self.recorder:
-                self.recorder.event(frame.timestamp_s, "select_rejected", str(exc), box_xywh=list(box_xywh))
-            return False
+                self.recorder.event(frame.timestamp_s, "select_rejected", error, box_xywh=list(box_xywh))
+            return error
         if self.follower.state in (FollowState.ACQUIRING, FollowState.FOLLOWING, FollowState.COASTING, FollowState.LOST):
             self.follower.stop(frame.timestamp_s, "new target selected")
         self.tracking = True
@@ -134,7 +154,7 @@ class FollowLoop:
         if self.recorder:
             self.recorder.event(frame.timestamp_s, "select", f"from {source}", box_xywh=list(box_xywh))
         self._statustext(f"tracking target from {source}")
-        return True
+        return None
 
     def stop_target(self, t_s: float, reason: str) -> None:
         """Stop tracking and following (the link brakes once and goes silent)."""
@@ -149,18 +169,23 @@ class FollowLoop:
     def _gcs_events(self, frame: Frame) -> None:
         if self.link is None or not self.link.cfg.camera_tracking.enabled:
             return
-        q = self.link.camera_tracking.events
+        server = self.link.camera_tracking
+        q = server.events
         while not q.empty():
             ev = q.get_nowait()
             h, w = frame.image.shape[:2]
             src = f"ground station {ev.source_system}"
-            if isinstance(ev, TrackRectangleRequest):
-                box = (ev.top_left_x * w, ev.top_left_y * h, (ev.bottom_right_x - ev.top_left_x) * w,
-                       (ev.bottom_right_y - ev.top_left_y) * h)
-                self.select_target(frame, box, src)
-            elif isinstance(ev, TrackPointRequest):
-                side = 2 * ev.radius * w if ev.radius > 0 else self.config.point_box_size_px
-                self.select_target(frame, (ev.x * w - side / 2, ev.y * h - side / 2, side, side), src)
+            if isinstance(ev, (TrackRectangleRequest, TrackPointRequest)):
+                if not server.take(ev):
+                    continue  # not taken in time: the ground station got TEMPORARILY_REJECTED already
+                if isinstance(ev, TrackRectangleRequest):
+                    box = (ev.top_left_x * w, ev.top_left_y * h, (ev.bottom_right_x - ev.top_left_x) * w,
+                           (ev.bottom_right_y - ev.top_left_y) * h)
+                else:
+                    side = 2 * ev.radius * w if ev.radius > 0 else self.config.point_box_size_px
+                    box = (ev.x * w - side / 2, ev.y * h - side / 2, side, side)
+                accepted = self.select_target(frame, box, src)
+                server.resolve(ev, accepted, self.last_select_error or "")
             elif isinstance(ev, StopTrackingRequest):
                 self.stop_target(frame.timestamp_s, f"stop requested by {src}")
 
@@ -196,15 +221,19 @@ class FollowLoop:
             self._last_track = result
         t1 = time.monotonic()
         telemetry = self._telemetry(camera_ok)
-        mode_ok = telemetry.pilot_mode_ok and telemetry.link_ok
-        if (self.tracking and mode_ok and not self._mode_ok_prev
-                and self.follower.state in (FollowState.IDLE, FollowState.ABORTED)):
-            if self.link is not None:
-                self.link.start_following()
-            self.follower.start(t)
-            if self.recorder:
-                self.recorder.event(t, "engage", "follow engaged: target tracked and vehicle in the follow mode")
-        self._mode_ok_prev = mode_ok
+        if telemetry.link_ok:
+            # Engage on an *entry* into the follow mode (or a new target selection, which clears
+            # _mode_ok_prev). While the link is down the last mode seen is kept: coming back in the same
+            # mode after a link loss is not an entry, so following never re-engages by itself.
+            mode_ok = telemetry.pilot_mode_ok
+            if (self.tracking and mode_ok and not self._mode_ok_prev
+                    and self.follower.state in (FollowState.IDLE, FollowState.ABORTED)):
+                if self.link is not None:
+                    self.link.start_following()
+                self.follower.start(t)
+                if self.recorder:
+                    self.recorder.event(t, "engage", "follow engaged: target tracked and vehicle in the follow mode")
+            self._mode_ok_prev = mode_ok
         box = result.box_xywh if result is not None else None
         score = result.score if result is not None else 0.0
         image_size = (frame.image.shape[1], frame.image.shape[0]) if frame is not None else self._image_size
