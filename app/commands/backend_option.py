@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import argparse
 
-from tracker.inference import BACKEND_NAMES
+from tracker.names import BACKEND_NAMES
 
 
 def add_backend_options(p: argparse.ArgumentParser) -> None:

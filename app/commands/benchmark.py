@@ -19,7 +19,7 @@ from app.commands.backend_option import add_backend_options
 from app.commands.dataset_options import add_dataset_arguments, dataset_options, load_from_args, output_report
 from app.errors import UserError
 from tracker.factory import TRACKER_NAMES
-from tracker.models import INFERENCE_MODES
+from tracker.names import INFERENCE_MODES
 
 
 def register(sub: argparse._SubParsersAction) -> None:

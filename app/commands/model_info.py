@@ -4,8 +4,6 @@ from __future__ import annotations
 import argparse
 import json
 
-from tracker.complexity import count_complexity
-from tracker.models import get_variant
 
 PAPER = {"deit": (5.81, 1.68, 7.98, 2.39), "vit": (5.81, 1.68, 7.98, 2.39), "eva": (4.15, 1.20, 5.76, 1.73)}
 
@@ -18,6 +16,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from tracker.complexity import count_complexity
+    from tracker.models import get_variant
+
     adaptive = count_complexity(args.variant, "direct")
     full = count_complexity(args.variant, "full")
     paper = PAPER[args.variant]

@@ -16,10 +16,8 @@ import numpy as np
 
 from app.commands.backend_option import add_backend_options
 from app.errors import UserError
-from app.frame_sources import open_source
 from tracker.factory import TRACKER_NAMES, create_tracker
-from tracker.models import INFERENCE_MODES
-from tracker.sglatrack import SGLATrackConfig
+from tracker.names import INFERENCE_MODES
 
 DEMO_DIR = Path("results/demo")
 
@@ -94,6 +92,9 @@ def run(args: argparse.Namespace) -> int:
         src, init_box = args.input, parse_box(args.init_box)
         output = Path(args.output or Path("results") / f"{Path(src.rstrip('/')).stem or 'input'}_{args.tracker}.txt")
         video = args.video
+    from app.frame_sources import open_source
+    from tracker.sglatrack import SGLATrackConfig
+
     source = open_source(src, fps=args.fps)
     config = SGLATrackConfig(variant=args.variant, mode=args.mode, device=args.device,
                                    backend=args.backend, threads=args.threads)

@@ -25,9 +25,8 @@ from tracker.errors import TrackerError
 from tracker.inference.base import BackendOptions, InferenceBackend
 from tracker.inference.eager import EagerBackend
 from tracker.models import SGLATrack
+from tracker.names import BACKEND_NAMES
 
-BACKEND_NAMES: tuple[str, ...] = ("auto", "eager", "torch-fp32", "torch-bf16", "openvino", "openvino-fp32",
-                                  "onnxruntime", "cuda-fp16")
 _SPLIT_MODES = ("direct", "fixed", "full")
 
 

@@ -21,9 +21,7 @@ from timm.models.eva import EvaBlock
 from timm.models.vision_transformer import Block
 
 from tracker.models.variants import VariantConfig
-
-#: Inference modes (paper ablations). ``direct`` is the paper's default.
-INFERENCE_MODES: tuple[str, ...] = ("direct", "adaptive", "fixed", "full")
+from tracker.names import INFERENCE_MODES  # inference modes (paper ablations); ``direct`` is the paper's default
 
 #: Training-time similarity targets of the selection module: ``official`` (what the official code computes:
 #: the probes see the features *after* the selected block, because ``mid = x.detach()`` aliases ``x``) and
