@@ -8,15 +8,21 @@ import cv2
 import numpy as np
 
 from app.errors import UserError
+from app.output_paths import check_video_file
 
 
 def open_video_writer(path: Path, fps: float, frame_size_wh: tuple[int, int]) -> cv2.VideoWriter:
-    """An OpenCV writer for ``path`` (MJPG for ``.avi``, else mp4v); :class:`UserError` if it cannot open."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """An OpenCV writer for ``path`` (MJPG for ``.avi``, else mp4v); :class:`UserError` naming the real
+    problem (folder not writable, not a video file name, codec unavailable) if it cannot open."""
+    check_video_file(path, "video")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"video {path}: cannot create folder {path.parent} ({exc.strerror})") from None
     fourcc = "MJPG" if path.suffix.lower() == ".avi" else "mp4v"
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), fps, frame_size_wh)
     if not writer.isOpened():
-        raise UserError(f"cannot write video {path} (use a .mp4 or .avi file name)")
+        raise UserError(f"video {path}: OpenCV could not open a {fourcc} writer for it")
     return writer
 
 

@@ -111,18 +111,31 @@ class FlightRecord:
 
 def read_record(path: str | Path) -> FlightRecord:
     """Read a flight record; raises :class:`UserError` naming the file and line for malformed content."""
+    from app.record_schema import check_event, check_footer, check_frame, check_header
+
     p = Path(path)
     if not p.is_file():
         raise UserError(f"flight record not found: {p}")
     rec: Optional[FlightRecord] = None
-    with open(p, encoding="utf-8") as f:
-        for n, line in enumerate(f, 1):
+    try:
+        f = open(p, "rb")
+    except OSError as exc:
+        raise UserError(f"flight record {p}: cannot read ({exc.strerror})") from None
+    with f:
+        for n, raw in enumerate(f, 1):
+            try:
+                line = raw.decode("utf-8")
+            except UnicodeDecodeError as exc:
+                raise UserError(f"flight record {p}, line {n}: not UTF-8 text (byte {exc.start + 1}); is this a "
+                                f"flight record (JSON Lines)?") from None
             if not line.strip():
                 continue
             try:
                 obj = json.loads(line)
             except json.JSONDecodeError as exc:
                 raise UserError(f"flight record {p}, line {n}: not valid JSON ({exc.msg})") from None
+            except RecursionError:
+                raise UserError(f"flight record {p}, line {n}: JSON nested too deeply") from None
             kind = obj.get("type") if isinstance(obj, dict) else None
             if rec is None:
                 if kind != "header":
@@ -130,18 +143,19 @@ def read_record(path: str | Path) -> FlightRecord:
                 if obj.get("version") != RECORD_VERSION:
                     raise UserError(f"flight record {p}: version {obj.get('version')!r} not supported "
                                     f"(this build reads version {RECORD_VERSION})")
+                check_header(p, n, obj)
                 rec = FlightRecord(p, obj)
                 continue
             if kind == "frame":
-                for key in ("t_s", "tracker", "telemetry", "command", "follow"):
-                    if key not in obj:
-                        raise UserError(f"flight record {p}, line {n}: frame without {key!r}")
+                check_frame(p, n, obj)
                 rec.frames.append(obj)
                 rec.entries.append(obj)
             elif kind == "event":
+                check_event(p, n, obj)
                 rec.events.append(obj)
                 rec.entries.append(obj)
             elif kind == "footer":
+                check_footer(p, n, obj)
                 rec.footer = obj
             else:
                 raise UserError(f"flight record {p}, line {n}: unknown line type {kind!r}")

@@ -67,6 +67,11 @@ def run(args: argparse.Namespace) -> int:
     from sim_replay.ray_cluster import require_ray
     from tracker.sglatrack import SGLATrackConfig
 
+    from app.output_paths import check_output_dir
+
+    check_output_dir(args.out, "--out", "results")
+    if args.plots:
+        check_output_dir(args.plots, "--plots", "plots")
     if args.workers < 1:
         raise UserError(f"--workers must be at least 1, got {args.workers}")
     if args.ray_address is not None:

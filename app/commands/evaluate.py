@@ -40,8 +40,11 @@ def result_names(results: list[str], names: list[str] | None) -> dict[str, Path]
 
 
 def run(args: argparse.Namespace) -> int:
+    from app.output_paths import check_output_dir
     from sim_replay.evaluation.report import evaluate_results
 
+    if args.plots:
+        check_output_dir(args.plots, "--plots", "plots")
     results = result_names(args.results, args.names)
     dataset = load_from_args(args)
     report = evaluate_results(dataset, results, policy=args.invalid_gt, skip_missing=args.skip_missing)

@@ -10,7 +10,19 @@ import argparse
 import logging
 import time
 
+from app.commands.number_options import check_positive
 from app.errors import UserError
+
+
+def check_listen_url(url: str) -> None:
+    """``SCHEME:HOST:PORT`` with a port 1..65535 (the mock checks the scheme); a :class:`UserError` naming
+    the value otherwise."""
+    parts = url.split(":")
+    if len(parts) < 3:
+        return  # no port: the mock's own check names the accepted forms
+    port = parts[-1]
+    if not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise UserError(f"--listen {url}: port {port!r} must be a number 1..65535")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -34,8 +46,9 @@ def run(args: argparse.Namespace) -> int:
     # Lazy import on purpose: the CLI is the composition root; app must not import sim_replay at module level.
     from sim_replay.mock_autopilot import GimbalModelConfig, MockAutopilot, MockConfig
 
-    if args.duration is not None and args.duration <= 0:
-        raise UserError(f"--duration {args.duration} must be > 0 seconds")
+    check_positive(args.duration, "--duration", "real seconds")
+    for url in args.listen:
+        check_listen_url(url)
     if not 1 <= args.sysid <= 255:
         raise UserError(f"--sysid {args.sysid} must be 1..255")
     cfg = MockConfig(personality=args.personality, listen=tuple(args.listen), speedup=args.speedup,

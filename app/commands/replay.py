@@ -6,6 +6,8 @@ flight record with (possibly) different gains.
     sglafollow replay --connect udpin:0.0.0.0:14550     # fly a running SITL (sets mode, arms, takes off)
     sglafollow replay --record results/replay/default/record.jsonl --config gains.toml
 
+    sglafollow replay --fault link-cut@5:8 --fault mode-change@12 --fault camera-stall@20:22
+
 The flight writes ``record.jsonl``, ``video.mp4``, ``metrics.json``, PNG plots and ``index.html`` to ``--out``.
 """
 from __future__ import annotations
@@ -19,6 +21,8 @@ from pathlib import Path
 
 from app.commands.control_options import load_control_config, simulation_base_config
 from app.commands.backend_option import add_backend_options
+from app.commands.number_options import check_positive
+from app.commands.replay_faults import FAULT_KINDS, fault_options
 from app.commands.tracker_options import add_tracker_arguments, make_tracker
 from app.errors import UserError
 
@@ -45,14 +49,29 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, metavar="S", help="flight length in simulated seconds")
     p.add_argument("--speedup", type=float, default=20.0, help="mock's maximum time rate (default 20)")
     p.add_argument("--no-video", action="store_true", help="do not write the annotated video")
+    p.add_argument("--fault", action="append", metavar="KIND@START[:END]",
+                   help=f"inject a fault at scenario times in seconds (repeatable; kinds: {', '.join(FAULT_KINDS)}), "
+                        "e.g. link-cut@5:8, mode-change@12, camera-stall@20:22; see docs/replay.md")
     p.add_argument("--record", metavar="FILE", help="re-run this flight record offline instead of flying")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=run)
 
 
+#: Longest flight ``--duration`` accepts, simulated seconds (a day).
+MAX_DURATION_S = 86400.0
+
+
 def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    check_positive(args.duration, "--duration", "simulated seconds", MAX_DURATION_S)
+    check_positive(args.speedup, "--speedup", "simulated seconds per real second")
     if args.record:
+        flight_only = [o for o, given in (("--fault", args.fault), ("--duration", args.duration is not None),
+                                          ("--connect", args.connect), ("--list-scenarios", args.list_scenarios))
+                       if given]
+        if flight_only:
+            raise UserError(f"--record re-runs a recorded flight offline; {', '.join(flight_only)} "
+                            f"apply to a simulated flight only")
         return _rerun(args)
     from sim_replay.synthetic.scenario import ScenarioError, builtin_scenarios, load_scenario
 
@@ -66,20 +85,21 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
     if args.seed is not None:
         scenario = dataclasses.replace(scenario, seed=args.seed)
-    if args.duration is not None and not args.duration > 0:
-        raise UserError(f"--duration must be positive, got {args.duration}")
     return _fly(args, scenario)
 
 
 def _fly(args: argparse.Namespace, scenario) -> int:
+    from app.output_paths import check_output_dir
     from sim_replay.closed_loop import FlightOptions, control_for_scenario, fly
     from sim_replay.report import write_report
 
+    out = check_output_dir(args.out or Path("results") / "replay" / scenario.name, "--out", "flight report")
+    faults = fault_options(args.fault, args.duration if args.duration is not None else scenario.duration_s,
+                           args.connect)
     # Replay's defaults: a gimbal and a height are known, so the distance is estimated from the ground plane.
     control = control_for_scenario(simulation_base_config(args.config), scenario)
     tracker, tracker_name, note = make_tracker(args)
-    out = Path(args.out or Path("results") / "replay" / scenario.name)
-    out.mkdir(parents=True, exist_ok=True)
+    _make_folder(out)
     record = out / "record.jsonl"
     video = None if args.no_video else out / "video.mp4"
     if not args.quiet:
@@ -92,11 +112,20 @@ def _fly(args: argparse.Namespace, scenario) -> int:
     result = fly(scenario, tracker, tracker_name, control,
                  FlightOptions(personality=args.personality, connect=args.connect, speedup=args.speedup,
                                duration_s=args.duration, record_path=record, video_path=video,
-                               progress=not args.quiet))
+                               progress=not args.quiet, **faults))
     summary = write_report(record, out, video_path=video)
     wall = time.monotonic() - t0
     _print_summary(summary, result, wall, tracker_name, note, out)
+    for event in result.events:
+        print(f"  fault: {event}")
     return 0
+
+
+def _make_folder(out: Path) -> None:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--out {out}: cannot create the folder ({exc.strerror})") from None
 
 
 def _fmt(v: object, unit: str = "", digits: int = 2) -> str:
@@ -134,12 +163,16 @@ def _print_summary(summary, result, wall: float, tracker_name: str, note: str, o
 
 def _rerun(args: argparse.Namespace) -> int:
     from app.flight_record import read_record
+    from app.output_paths import check_output_dir
     from app.record_replay import recorded_control_config, rerun, write_rerun_record
 
+    out = check_output_dir(args.out or Path(args.record).with_name("rerun"), "--out", "re-run record")
+    if out.resolve() == Path(args.record).resolve().parent and Path(args.record).name == "record.jsonl":
+        raise UserError(f"--out {out}: would overwrite the input record {args.record}; give another folder")
     record = read_record(args.record)
     control = load_control_config(args.config) or recorded_control_config(record)
     result = rerun(record, control)
-    out = Path(args.out or Path(args.record).with_name("rerun"))
+    _make_folder(out)
     path = write_rerun_record(record, result, out / "record.jsonl", control)
     print(f"re-ran {result.compared_frames} frames of {args.record} with "
           f"{'the recorded configuration' if args.config is None else args.config}")

@@ -25,8 +25,10 @@ def _fmt(value: float | None, spec: str, unit: str = "") -> str:
 
 def run(args: argparse.Namespace) -> int:
     # The CLI is the composition root: app imports sim_replay only here, lazily, never at module level.
+    from app.output_paths import check_output_dir
     from sim_replay.report import write_report
 
+    check_output_dir(args.out, "--out", "report")
     summary = write_report(args.record, args.out, video_path=args.video)
     m = summary.metrics
     tracking = m.tracking

@@ -19,6 +19,7 @@ import threading
 from typing import Optional
 
 from app.commands.backend_option import add_backend_options
+from app.commands.number_options import check_frame_rate
 from app.errors import UserError
 
 
@@ -56,6 +57,8 @@ def run(args: argparse.Namespace) -> int:
     from app.mavlink.config import CameraTrackingConfig, SigningConfig
     from app.mavlink.errors import LinkError
     from app.mavlink.link import AutopilotLink
+    from app.mavlink.signing import load_signing_key
+    from app.output_paths import check_output_file, check_video_file
     from control.config import ControlConfig
     from control.config_io import config_to_dict, load_config
     from control.errors import ConfigError
@@ -63,13 +66,27 @@ def run(args: argparse.Namespace) -> int:
     from tracker.factory import create_tracker
     from tracker.sglatrack import SGLATrackConfig
 
+    # Every user input is checked before any thread or native resource (camera reader, socket) exists: an
+    # error then exits 2 cleanly (a camera thread still running at interpreter exit aborts the process).
     init_box = parse_box(args.init_box) if args.init_box else None
     if args.max_frames is not None and args.max_frames < 1:
         raise UserError(f"--max-frames must be >= 1, got {args.max_frames}")
+    check_frame_rate(args.fps)
+    if args.record:
+        check_output_file(args.record, "--record", "flight record")
+    if args.video:
+        check_video_file(args.video, "--video")
     try:
         control = load_config(args.config) if args.config else ControlConfig()
     except ConfigError as exc:
         raise UserError(str(exc)) from None
+    extra = {}
+    if args.gcs_sysid:
+        extra["camera_tracking"] = CameraTrackingConfig(gcs_system_ids=tuple(args.gcs_sysid))
+    if args.signing_key:
+        extra["signing"] = SigningConfig(key_file=args.signing_key)
+        load_signing_key(args.signing_key)  # a missing or malformed key file fails here
+    link_config = link_config_for(args.connect, control, **extra)
     tracker_name = args.tracker or "sglatrack"
     checkpoint = args.checkpoint
     if tracker_name == "sglatrack" and checkpoint is None:
@@ -83,16 +100,13 @@ def run(args: argparse.Namespace) -> int:
     tracker = create_tracker(tracker_name, checkpoint=checkpoint,
                              config=SGLATrackConfig(device=args.device, backend=args.backend, threads=args.threads))
     source = open_live_source(args.source, fps=args.fps)
-    extra = {}
-    if args.gcs_sysid:
-        extra["camera_tracking"] = CameraTrackingConfig(gcs_system_ids=tuple(args.gcs_sysid))
-    if args.signing_key:
-        extra["signing"] = SigningConfig(key_file=args.signing_key)
     try:
-        link = AutopilotLink.connect(args.connect, link_config_for(args.connect, control, **extra))
-    except LinkError as exc:
-        source.close()
-        raise UserError(f"cannot connect to the autopilot at {args.connect}: {exc}") from None
+        link = AutopilotLink.connect(args.connect, link_config)
+    except BaseException as exc:
+        source.close()  # no link: stop the camera reader thread before the error propagates
+        if isinstance(exc, LinkError):
+            raise UserError(f"cannot connect to the autopilot at {args.connect}: {exc}") from None
+        raise
     stop = threading.Event()
     reason = {"text": "end of source"}
 

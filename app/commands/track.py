@@ -15,6 +15,7 @@ from typing import Optional
 import numpy as np
 
 from app.commands.backend_option import add_backend_options
+from app.commands.number_options import check_frame_rate
 from app.errors import UserError
 from tracker.factory import TRACKER_NAMES, create_tracker
 from tracker.names import INFERENCE_MODES
@@ -76,22 +77,29 @@ def _progress(i: int, total: Optional[int], fps: float) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from app.output_paths import check_output_file, check_video_file
+
+    check_frame_rate(args.fps)
     gt = None
     if args.demo:
         if args.input:
             raise UserError("--demo generates its own input; do not combine it with --input")
+        output = check_output_file(args.output or DEMO_DIR / f"track_{args.tracker}.txt", "--output", "result file")
+        video = str(check_video_file(args.video or DEMO_DIR / f"track_{args.tracker}.mp4", "--video"))
+        init_box = parse_box(args.init_box) if args.init_box else None
         clip = _render_demo_clip(DEMO_DIR / "demo_input.mp4")
         src, gt = str(clip.video_path), clip.gt_boxes
-        init_box = parse_box(args.init_box) if args.init_box else clip.init_box
-        output = Path(args.output or DEMO_DIR / f"track_{args.tracker}.txt")
-        video = args.video or str(DEMO_DIR / f"track_{args.tracker}.mp4")
+        init_box = init_box or clip.init_box
         print(f"demo clip: {src} ({len(gt)} frames, init box {init_box})", file=sys.stderr)
     else:
         if not args.input or not args.init_box:
             raise UserError("track needs --input SRC and --init-box X,Y,W,H (or --demo)")
         src, init_box = args.input, parse_box(args.init_box)
-        output = Path(args.output or Path("results") / f"{Path(src.rstrip('/')).stem or 'input'}_{args.tracker}.txt")
+        output = check_output_file(args.output or Path("results") / f"{Path(src.rstrip('/')).stem or 'input'}_"
+                                   f"{args.tracker}.txt", "--output", "result file")
         video = args.video
+        if video:
+            check_video_file(video, "--video")
     from app.frame_sources import open_source
     from tracker.sglatrack import SGLATrackConfig
 
@@ -115,7 +123,10 @@ def _track_source(source, tracker, init_box, output: Path, video: Optional[str],
     from app.annotate import AnnotatedVideoWriter
     from tracker.interface import validate_box
 
-    output.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        output.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--output {output}: cannot create folder {output.parent} ({exc.strerror})") from None
     writer = None
     boxes: list[tuple[float, float, float, float]] = []
     tracker_s = 0.0

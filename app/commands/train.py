@@ -36,8 +36,12 @@ def run(args: argparse.Namespace) -> int:
     from tracker.training.imagenet_init import load_imagenet_backbone
     from tracker.training.trainer import Trainer, export_weights
 
+    from app.output_paths import check_output_dir, check_output_file
+
+    out = check_output_dir(args.out, "--out", "training run")
+    if args.export:
+        check_output_file(args.export, "--export", "weights file")
     tf = load_training_file(args.config)
-    out = Path(args.out)
     last = out / "last.pth.tar"
     if args.resume and not last.is_file():
         raise UserError(f"--resume: no {last} to continue from")

@@ -199,8 +199,11 @@ def _offline(args: argparse.Namespace) -> tuple[Any, Any, Any, str, list[str]]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from app.output_paths import check_output_dir
+
     logging.basicConfig(level=logging.ERROR, format="%(levelname)s %(name)s: %(message)s")
     _check_numbers(args)
+    check_output_dir(args.out, "--out", "study")
     from sim_replay.tuning.session import TuneRequest, run_tuning
     from sim_replay.tuning.study import StudyOptions, TuningError, default_storage
 
@@ -210,8 +213,6 @@ def run(args: argparse.Namespace) -> int:
 
         require_ray()
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {out} exists and is not a folder")
     workers = args.workers or (None if args.ray_address else _default_workers())
     options = StudyOptions(storage=args.storage or default_storage(out), study_name=args.study_name,
                            trials=args.trials, workers=workers, sampler_seed=args.sampler_seed)
