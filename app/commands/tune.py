@@ -22,6 +22,8 @@ from pathlib import Path
 from typing import Any, Optional
 
 from app.commands.control_options import load_control_config, simulation_base_config
+from app.commands.number_options import check_positive
+from app.commands.replay import MAX_DURATION_S
 from app.commands.tracker_options import add_tracker_arguments, choose_tracker
 from app.errors import UserError
 
@@ -83,10 +85,8 @@ def _check_numbers(args: argparse.Namespace) -> None:
         raise UserError(f"--workers must be at least 1, got {args.workers}")
     if args.workers is not None and args.ray_address is not None:
         raise UserError("--workers and --ray-address exclude each other (Ray schedules the trials itself)")
-    if args.duration is not None and not args.duration > 0:
-        raise UserError(f"--duration must be positive, got {args.duration}")
-    if not args.speedup > 0:
-        raise UserError(f"--speedup must be positive, got {args.speedup}")
+    check_positive(args.duration, "--duration", "simulated seconds", MAX_DURATION_S)
+    check_positive(args.speedup, "--speedup", "simulated seconds per real second")
     if args.records and (args.duration is not None or args.personality != "ardupilot"):
         raise UserError("--duration and --personality are for closed-loop tuning (--scenarios), not --records")
     if not args.scenarios and not args.records:
@@ -233,17 +233,18 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         log(f"tune: interrupted; re-run the same command to continue the study in {out}")
         raise
-    _print_result(result, out, setup.objective.objective_names)
-    return 0
+    return _print_result(result, out, setup.objective.objective_names)
 
 
-def _print_result(result: Any, out: Path, objective_names: list[str]) -> None:
+def _print_result(result: Any, out: Path, objective_names: list[str]) -> int:
+    """Print the outcome; the exit status: 0, or 1 when no trial of the study completed (nothing tuned)."""
     for note in result.notes:
         print(f"note: {note}", file=sys.stderr)
     best = result.best
     if best is None:
-        print(f"no trial completed; see {result.trials_csv} for the failure reasons")
-        return
+        print(f"sglafollow: error: tune: no trial of the study completed, so nothing was tuned; the failure reasons "
+              f"are in {result.trials_csv} (and in the trial lines above)", file=sys.stderr)
+        return 1
     print(f"best trial {best.number}: score {best.user_attrs.get('score', float('nan')):.4f}")
     for key, value in sorted(best.params.items()):
         print(f"  {key} = {value:.4g}" if isinstance(value, float) else f"  {key} = {value}")
@@ -258,3 +259,4 @@ def _print_result(result: Any, out: Path, objective_names: list[str]) -> None:
     print(f"best configuration: {result.best_config}")
     print(f"trials: {result.trials_csv}; plots: {', '.join(p.name for p in result.plots) or 'none'}; "
           f"summary: {out / 'summary.json'}")
+    return 0

@@ -88,13 +88,22 @@ class OpenVINOBackend(SplitGraphBackend):
 
 
 
+def _convert(module: torch.nn.Module, inputs: tuple[torch.Tensor, ...]):
+    """The module as an OpenVINO model, converted from its ``torch.export`` program. Handing OpenVINO the
+    ``nn.Module`` itself makes it trace it with ``torch.jit.trace``, which torch deprecates with a warning per
+    graph; the exported program converts through OpenVINO's FX front end to the same outputs."""
+    import openvino as ov
+
+    return ov.convert_model(torch.export.export(module, tuple(inputs)))
+
+
 def converted_model(core, module: torch.nn.Module, inputs: tuple[torch.Tensor, ...]):
-    """``openvino.convert_model(module)``, through the on-disk graph cache (about 1 s saved per graph)."""
+    """:func:`_convert`, through the on-disk graph cache (about 1 s saved per graph)."""
     import openvino as ov
 
     d = cache_dir("openvino")
     if d is None:
-        return ov.convert_model(module, example_input=inputs)
+        return _convert(module, inputs)
     key = graph_key(module, inputs, f"openvino-{ov.__version__}")
     xml, bin_ = d / f"{key}.xml", d / f"{key}.bin"
     if xml.is_file() and bin_.is_file():
@@ -102,7 +111,7 @@ def converted_model(core, module: torch.nn.Module, inputs: tuple[torch.Tensor, .
             return core.read_model(str(xml))
         except RuntimeError as exc:  # a damaged entry: convert again and overwrite it
             log.warning("ignoring unreadable cached graph %s: %s", xml, exc)
-    model = ov.convert_model(module, example_input=inputs)
+    model = _convert(module, inputs)
     tmp = d / f"{key}.{os.getpid()}.tmp.xml"
     try:
         ov.save_model(model, str(tmp), compress_to_fp16=False)
