@@ -376,7 +376,8 @@ def _inject(k: int, t_s: float, fps: float, options: FlightOptions, mock: Option
             link: AutopilotLink, events: list[str], recorder: Optional[FlightRecorder]) -> None:
     """Faults at scenario times (mock only, except the camera stall which is the harness's own)."""
     def at(when: Optional[float]) -> bool:
-        return when is not None and abs(t_s - when) < 0.5 / fps
+        # On exactly one frame, the one nearest ``when`` (a time halfway between two frames fired on both).
+        return when is not None and k == int(round(when * fps))
 
     def note(text: str) -> None:
         events.append(f"{t_s:.2f} s: {text}")

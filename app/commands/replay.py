@@ -166,10 +166,10 @@ def _rerun(args: argparse.Namespace) -> int:
     from app.output_paths import check_output_dir
     from app.record_replay import recorded_control_config, rerun, write_rerun_record
 
+    record = read_record(args.record)  # first: the errors of the input name the input record
     out = check_output_dir(args.out or Path(args.record).with_name("rerun"), "--out", "re-run record")
     if out.resolve() == Path(args.record).resolve().parent and Path(args.record).name == "record.jsonl":
         raise UserError(f"--out {out}: would overwrite the input record {args.record}; give another folder")
-    record = read_record(args.record)
     control = load_control_config(args.config) or recorded_control_config(record)
     result = rerun(record, control)
     _make_folder(out)

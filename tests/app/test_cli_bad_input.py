@@ -159,16 +159,17 @@ def test_user_mistake_is_one_error_line_and_exit_2(argv, names, says, paths, cap
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("extra", [["--signing-key", "MISSING"], ["--connect", "udpin:127.0.0.1:99999"]],
-                         ids=["missing signing key", "bad connect URL"])
-def test_run_start_up_errors_exit_2_every_time(extra, paths, tmp_path):
-    """The camera reader thread must be stopped before the error exits (it used to abort: exit 134)."""
+@pytest.mark.parametrize("extra, times", [(["--connect", "udpin:127.0.0.1:99999"], 10), (["--signing-key", "MISSING"], 4)],
+                         ids=["bad connect URL", "missing signing key"])
+def test_run_start_up_errors_exit_2_every_time(extra, times, paths, tmp_path):
+    """The camera reader thread must be stopped before the error exits (it used to abort with exit 134 in 10 of
+    14 runs). A bad URL fails after the camera opened; a bad key file is now refused before it opens."""
     argv = [sys.executable, "-m", "app.cli", "run", "--connect", "udpin:127.0.0.1:1", "--source", paths["VIDEO"],
             "--tracker", "mil", *[str(tmp_path / "missing.key") if a == "MISSING" else a for a in extra]]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     codes = []
-    for _ in range(10):
+    for _ in range(times):
         r = subprocess.run(argv, capture_output=True, text=True, timeout=120, env=env)
         codes.append(r.returncode)
         assert "terminate called" not in r.stderr and "Traceback" not in r.stderr, r.stderr
-    assert codes == [2] * 10
+    assert codes == [2] * times

@@ -68,6 +68,31 @@ def test_replay_bad_input_is_a_clear_error(argv, message, capsys, tmp_path):
     assert message in err and "Traceback" not in err
 
 
+@pytest.mark.slow
+def test_replay_fault_options_inject_the_faults(tmp_path, capsys):
+    """``--fault`` reaches FlightOptions: each fault is injected at its time, recorded as a fault event and
+    printed; the pilot's mode change ends following."""
+    out = tmp_path / "faults"
+    assert main(["replay", "--scenario", "straight_road", "--tracker", "mil", "--duration", "4", "--no-video",
+                 "--quiet", "--out", str(out), "--fault", "link-cut@0.5:1", "--fault", "camera-stall@1.5:1.8",
+                 "--fault", "mode-change@2"]) == 0
+    printed = capsys.readouterr().out
+    record = read_record(out / "record.jsonl")
+    faults = [(e["t_s"], e["detail"]) for e in record.events if e["kind"] == "fault"]
+    expected = [(0.5, "link cut"), (1.0, "link restored"), (1.5, "camera stalls"), (2.0, "pilot switches to LOITER")]
+    assert [d for _, d in faults] == [d for _, d in expected]
+    half_frame = 0.5 / load_scenario("straight_road").camera.fps  # a fault happens on the frame nearest its time
+    assert all(abs(t - want) <= half_frame + 1e-9 for (t, _), (want, _) in zip(faults, expected))
+    for t, detail in faults:
+        assert f"fault: {t:.2f} s: {detail}" in printed
+    # The camera delivered nothing from 1.5 s to 1.8 s: the tracker saw no frame then.
+    stalled = [f for f in record.frames if 1.5 + half_frame <= f["t_s"] < 1.8 - half_frame]
+    assert stalled and all(f["tracker"]["box_xywh"] is None for f in stalled)
+    # One second after the pilot left GUIDED the app no longer follows (it never re-enters GUIDED itself).
+    late = [f["follow"]["state"] for f in record.frames if f["t_s"] >= 3.0]
+    assert late and "following" not in late
+
+
 def test_replay_malformed_scenario_file(tmp_path, capsys):
     p = tmp_path / "s.toml"
     p.write_text("duration_s = 5\n[[targets]]\nwaypoints = [[0, 0], [10, 0]]\nspeeds = [[0, 1]]\nspeed = 3\n")
