@@ -1,9 +1,12 @@
 """The ``sglafollow`` command line.
 
 Subcommands live in :mod:`app.commands` (one module each). An unknown subcommand or a bad argument
-prints a usage message and exits with status 2 (argparse's convention); a :class:`UserError` or
-:class:`tracker.errors.TrackerInputError` raised by a command is printed as ``sglafollow: error: ...``
-and also exits with status 2.
+prints a usage message and exits with status 2 (argparse's convention). The user errors of every layer
+share a base: :class:`app.errors.UserError` (app and sim_replay; ``LinkConfigError``, ``DatasetError``,
+``ResultsError``, ``SpaceError``, ``ObjectiveError`` derive from it), :class:`tracker.errors.TrackerError`
+(bad box, frame or checkpoint) and :class:`control.errors.ConfigError` (bad control configuration), since
+``tracker`` and ``control`` import nothing from ``app``. A command that raises one of them prints it as one
+line ``sglafollow: error: ...`` and exits with status 2, without a traceback.
 """
 from __future__ import annotations
 
@@ -13,7 +16,11 @@ import sys
 from typing import Sequence
 
 from app.errors import UserError
+from control.errors import ConfigError
 from tracker.errors import TrackerError
+
+#: The error bases of user mistakes (see the module doc).
+USER_ERRORS: tuple[type[Exception], ...] = (UserError, TrackerError, ConfigError)
 
 #: Subcommand modules, imported lazily so ``sglafollow --help`` stays fast.
 COMMAND_MODULES: tuple[str, ...] = (
@@ -48,7 +55,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (UserError, TrackerError) as exc:
+    except USER_ERRORS as exc:
+        # One line per problem (a configuration file with several bad keys lists each on its own line).
         print(f"sglafollow: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

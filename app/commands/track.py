@@ -6,6 +6,7 @@ annotated video. ``--demo`` renders a short clip of the synthetic aerial camera 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
 import time
@@ -118,28 +119,35 @@ def run(args: argparse.Namespace) -> int:
     return _track_source(source, tracker, init_box, output, video, gt, quiet=args.quiet)
 
 
+def _open_result(output: Path):
+    try:
+        output.parent.mkdir(parents=True, exist_ok=True)
+        return open(output, "w", encoding="ascii")
+    except OSError as exc:
+        raise UserError(f"--output {output}: cannot write the result file ({exc.strerror})") from None
+
+
 def _track_source(source, tracker, init_box, output: Path, video: Optional[str], gt: Optional[np.ndarray],
                   quiet: bool) -> int:
     from app.annotate import AnnotatedVideoWriter
     from tracker.interface import validate_box
 
-    try:
-        output.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"--output {output}: cannot create folder {output.parent} ({exc.strerror})") from None
     writer = None
     boxes: list[tuple[float, float, float, float]] = []
     tracker_s = 0.0
     wall0 = time.perf_counter()
     last_report = wall0
     try:
-        with open(output, "w", encoding="ascii") as out:
+        with contextlib.ExitStack() as files:
+            out = None
             for frame in source:
                 if frame.index == 0:
                     validate_box(init_box, frame.image.shape, "--init-box")
                     t0 = time.perf_counter()
                     tracker.initialize(frame.image, init_box)
                     tracker_s += time.perf_counter() - t0
+                    # The result file is created once the first frame is accepted: a rejected box writes nothing.
+                    out = files.enter_context(_open_result(output))
                     box, text = init_box, "init"
                     if video:
                         h, w = frame.image.shape[:2]
@@ -151,6 +159,7 @@ def _track_source(source, tracker, init_box, output: Path, video: Optional[str],
                     blk = f" block {r.selected_block}" if r.selected_block is not None else ""
                     text = f"#{frame.index} score {r.score:.2f}{blk}"
                 boxes.append(box)
+                assert out is not None  # frame 0 opened it
                 out.write(",".join(f"{v:.4f}" for v in box) + "\n")
                 if writer is not None:
                     g = tuple(gt[frame.index]) if gt is not None and frame.index < len(gt) else None

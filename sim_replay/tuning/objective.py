@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Optional
 
+from app.errors import UserError
 from sim_replay.tuning.metrics import Metric
 from tracker.strict_config import build_dataclass, read_toml
 
@@ -37,8 +38,9 @@ DEFAULT_OBJECTIVE = BUILTIN_DIR / "default_objective.toml"
 DEFAULT_OFFLINE_OBJECTIVE = BUILTIN_DIR / "default_offline_objective.toml"
 
 
-class ObjectiveError(ValueError):
-    """An objective file is invalid; the message names the file, the key and the value."""
+class ObjectiveError(UserError, ValueError):
+    """An objective file is invalid; the message names the file, the key and the value (a user error:
+    the command line prints it and exits 2)."""
 
 
 @dataclass(frozen=True)

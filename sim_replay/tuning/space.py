@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Optional
 
+from app.errors import UserError
 from control.config import ControlConfig
 from control.config_io import check_key_value, config_from_dict, config_to_dict, iter_keys
 from tracker.strict_config import read_toml
@@ -47,8 +48,9 @@ DEFAULT_SPACE = BUILTIN_DIR / "default_space.toml"
 DEFAULT_OFFLINE_SPACE = BUILTIN_DIR / "default_offline_space.toml"
 
 
-class SpaceError(ValueError):
-    """A search-space file is invalid; the message names the file, the key and the value."""
+class SpaceError(UserError, ValueError):
+    """A search-space file is invalid; the message names the file, the key and the value (a user error:
+    the command line prints it and exits 2)."""
 
 
 @dataclass(frozen=True)

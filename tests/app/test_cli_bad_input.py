@@ -66,6 +66,7 @@ ROWS = [
     (TRACK + ["--fps", "inf"], "--fps", "inf"),
     (TRACK + ["--fps", "0"], "--fps", "> 0"),
     (TRACK + ["--fps", "1e308"], "--fps", "at most"),
+    (TRACK + ["--output", "OUT/r.txt", "--init-box", "5000,10,20,20"], "--init-box", "outside"),
     # run: outputs, frame rate, link settings
     (RUN + ["--fps", "nan"], "--fps", "nan"),
     (RUN + ["--fps", "-30"], "--fps", "> 0"),
@@ -76,6 +77,7 @@ ROWS = [
     (RUN + ["--video", "RO/v.mp4"], "--video", "does not accept new files"),
     (RUN + ["--signing-key", "OUT/missing.key"], "signing.key_file", "file not found"),
     (RUN + ["--max-frames", "0"], "--max-frames", ">= 1"),
+    (RUN + ["--gcs-sysid", "300"], "gcs_system_ids = 300", "1..255"),
     (["run", "--connect", "udpin:127.0.0.1:99999", "--source", "VIDEO", "--tracker", "mil"], "99999", "port"),
     # replay: flight length, outputs, faults, record re-run inputs
     (REPLAY + ["--duration", "inf"], "--duration", "inf"),
@@ -125,6 +127,10 @@ ROWS = [
     (BENCH + ["--out", "RO"], "--out", "does not accept new files"),
     (BENCH + ["--out", "OUT", "--plots", "FILE"], "--plots", "not a folder"),
     (BENCH + ["--out", "OUT", "--workers", "0"], "--workers", "at least 1"),
+    (["benchmark", "--dataset", "synthetic", "--tracker", "mil", "--max-frames", "0", "--out", "OUT"], "max_frames",
+     ">= 1"),
+    (BENCH + ["--seed", "-5", "--out", "OUT"], "seed", ">= 0"),
+    (["tune", "--scenarios", "default", "--out", "OUT", "--workers", "0"], "--workers", "at least 1"),
     (["evaluate", "--dataset", "otb", "--root", "DIR", "--results", "DIR", "--plots", "FILE"], "--plots",
      "not a folder"),
     (["evaluate", "--dataset", "otb", "--root", "DIR", "--results", "DIR", "--plots", "RO"], "--plots",
