@@ -150,7 +150,7 @@ def test_the_command_refuses_bad_files_before_flying(tmp_path, capsys, scenario_
 @pytest.mark.parametrize("argv, message", [
     (["--trials", "0"], "--trials must be at least 1"),
     (["--workers", "2", "--ray-address", "local"], "--workers and --ray-address exclude each other"),
-    (["--duration", "-1"], "--duration must be positive"),
+    (["--duration", "-1"], "--duration must be a finite number > 0"),
     (["--holdout", "SCENARIO"], "--holdout must not repeat tuned scenarios"),
     (["--holdout", "no_such_scenario"], "unknown scenario 'no_such_scenario'"),
 ])
@@ -159,3 +159,16 @@ def test_bad_options_are_clear_errors(tmp_path, capsys, scenario_files, argv, me
     code = main(["tune", "--scenarios", str(scenario_files[0]), *argv, "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert code == 2 and message in err and "Traceback" not in err
+
+
+def test_no_completed_trial_is_a_non_zero_exit(tmp_path, capsys):
+    """Every trial failed (or was pruned): no best configuration, so tune must not report success (issue 15)."""
+    from app.commands.tune import _print_result
+    from sim_replay.tuning.session import TuneResult
+
+    result = TuneResult(counted_before=0, ran=3, best=None, best_config=None, trials_csv=tmp_path / "trials.csv",
+                        plots=[], comparison=None, notes=["no trial completed: no best configuration and no comparison"])
+    assert _print_result(result, tmp_path, ["score"]) == 1
+    captured = capsys.readouterr()
+    assert "sglafollow: error: tune: no trial of the study completed" in captured.err
+    assert str(tmp_path / "trials.csv") in captured.err and "best trial" not in captured.out
