@@ -54,9 +54,7 @@ def check_output_file(path: str | os.PathLike[str], option: str, what: str = "fi
         raise UserError(f"{option} {str(path)!r}: give a file name")
     if p.is_dir():
         raise UserError(f"{option} {p}: is a folder; give a {what} name")
-    if p.exists():
-        if not p.is_file():
-            raise UserError(f"{option} {p}: exists and is not a regular file")
+    if p.exists():  # a file to overwrite (or a device such as /dev/null)
         try:
             with open(p, "ab"):
                 pass
