@@ -87,6 +87,8 @@ def _check_numbers(args: argparse.Namespace) -> None:
         raise UserError("--workers and --ray-address exclude each other (Ray schedules the trials itself)")
     check_positive(args.duration, "--duration", "simulated seconds", MAX_DURATION_S)
     check_positive(args.speedup, "--speedup", "simulated seconds per real second")
+    if not 0 <= args.sampler_seed < 2**32:
+        raise UserError(f"--sampler-seed must be an integer 0..{2**32 - 1}, got {args.sampler_seed}")
     if args.records and (args.duration is not None or args.personality != "ardupilot"):
         raise UserError("--duration and --personality are for closed-loop tuning (--scenarios), not --records")
     if not args.scenarios and not args.records:

@@ -131,6 +131,7 @@ ROWS = [
      ">= 1"),
     (BENCH + ["--seed", "-5", "--out", "OUT"], "seed", ">= 0"),
     (["tune", "--scenarios", "default", "--out", "OUT", "--workers", "0"], "--workers", "at least 1"),
+    (["tune", "--records", "RECORD", "--out", "OUT", "--sampler-seed", "-1"], "--sampler-seed", "0..4294967295"),
     (["evaluate", "--dataset", "otb", "--root", "DIR", "--results", "DIR", "--plots", "FILE"], "--plots",
      "not a folder"),
     (["evaluate", "--dataset", "otb", "--root", "DIR", "--results", "DIR", "--plots", "RO"], "--plots",
