@@ -4,8 +4,6 @@ from __future__ import annotations
 import argparse
 import json
 
-from tracker.complexity import count_complexity
-from tracker.models import get_variant
 from tracker.names import VARIANT_NAMES
 from tracker.weights import PROJECT_WEIGHTS, SHIPPED_WEIGHTS_SUMMARY
 
@@ -20,6 +18,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from tracker.complexity import count_complexity
+    from tracker.models import get_variant
+
     adaptive = count_complexity(args.variant, "direct")
     full = count_complexity(args.variant, "full")
     paper = PAPER[args.variant]

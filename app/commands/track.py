@@ -6,6 +6,7 @@ annotated video. ``--demo`` renders a short clip of the synthetic aerial camera 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
 import time
@@ -14,9 +15,9 @@ from typing import Optional
 
 import numpy as np
 
+from app.commands.number_options import check_frame_rate
 from app.commands.tracker_options import add_tracker_options, tracker_spec
 from app.errors import UserError
-from app.frame_sources import open_source
 
 DEMO_DIR = Path("results/demo")
 
@@ -70,25 +71,33 @@ def _progress(i: int, total: Optional[int], fps: float) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from app.output_paths import check_output_file, check_video_file
     from tracker.factory import build_tracker
 
+    check_frame_rate(args.fps)
     spec = tracker_spec(args)
     gt = None
     if args.demo:
         if args.input:
             raise UserError("--demo generates its own input; do not combine it with --input")
+        output = check_output_file(args.output or DEMO_DIR / f"track_{spec.name}.txt", "--output", "result file")
+        video = str(check_video_file(args.video or DEMO_DIR / f"track_{spec.name}.mp4", "--video"))
+        init_box = parse_box(args.init_box) if args.init_box else None
         clip = _render_demo_clip(DEMO_DIR / "demo_input.mp4")
         src, gt = str(clip.video_path), clip.gt_boxes
-        init_box = parse_box(args.init_box) if args.init_box else clip.init_box
-        output = Path(args.output or DEMO_DIR / f"track_{spec.name}.txt")
-        video = args.video or str(DEMO_DIR / f"track_{spec.name}.mp4")
+        init_box = init_box or clip.init_box
         print(f"demo clip: {src} ({len(gt)} frames, init box {init_box})", file=sys.stderr)
     else:
         if not args.input or not args.init_box:
             raise UserError("track needs --input SRC and --init-box X,Y,W,H (or --demo)")
         src, init_box = args.input, parse_box(args.init_box)
-        output = Path(args.output or Path("results") / f"{Path(src.rstrip('/')).stem or 'input'}_{spec.name}.txt")
+        output = check_output_file(args.output or Path("results") / f"{Path(src.rstrip('/')).stem or 'input'}_"
+                                   f"{spec.name}.txt", "--output", "result file")
         video = args.video
+        if video:
+            check_video_file(video, "--video")
+    from app.frame_sources import open_source
+
     source = open_source(src, fps=args.fps)
     if spec.note:
         print(spec.note, file=sys.stderr)
@@ -96,25 +105,35 @@ def run(args: argparse.Namespace) -> int:
     return _track_source(source, tracker, init_box, output, video, gt, quiet=args.quiet)
 
 
+def _open_result(output: Path):
+    try:
+        output.parent.mkdir(parents=True, exist_ok=True)
+        return open(output, "w", encoding="ascii")
+    except OSError as exc:
+        raise UserError(f"--output {output}: cannot write the result file ({exc.strerror})") from None
+
+
 def _track_source(source, tracker, init_box, output: Path, video: Optional[str], gt: Optional[np.ndarray],
                   quiet: bool) -> int:
     from app.annotate import AnnotatedVideoWriter
     from tracker.interface import validate_box
 
-    output.parent.mkdir(parents=True, exist_ok=True)
     writer = None
     boxes: list[tuple[float, float, float, float]] = []
     tracker_s = 0.0
     wall0 = time.perf_counter()
     last_report = wall0
     try:
-        with open(output, "w", encoding="ascii") as out:
+        with contextlib.ExitStack() as files:
+            out = None
             for frame in source:
                 if frame.index == 0:
                     validate_box(init_box, frame.image.shape, "--init-box")
                     t0 = time.perf_counter()
                     tracker.initialize(frame.image, init_box)
                     tracker_s += time.perf_counter() - t0
+                    # The result file is created once the first frame is accepted: a rejected box writes nothing.
+                    out = files.enter_context(_open_result(output))
                     box, text = init_box, "init"
                     if video:
                         h, w = frame.image.shape[:2]
@@ -126,6 +145,7 @@ def _track_source(source, tracker, init_box, output: Path, video: Optional[str],
                     blk = f" block {r.selected_block}" if r.selected_block is not None else ""
                     text = f"#{frame.index} score {r.score:.2f}{blk}"
                 boxes.append(box)
+                assert out is not None  # frame 0 opened it
                 out.write(",".join(f"{v:.4f}" for v in box) + "\n")
                 if writer is not None:
                     g = tuple(gt[frame.index]) if gt is not None and frame.index < len(gt) else None

@@ -44,8 +44,12 @@ def run(args: argparse.Namespace) -> int:
 
     if args.chunk_epochs is not None and args.chunk_epochs < 1:
         raise UserError(f"--chunk-epochs: must be >= 1, got {args.chunk_epochs}")
+    from app.output_paths import check_output_dir, check_output_file
+
+    out = check_output_dir(args.out, "--out", "training run")
+    if args.export:
+        check_output_file(args.export, "--export", "weights file")
     tf = load_training_file(args.config)
-    out = Path(args.out)
     last = out / "last.pth.tar"
     if args.resume and not last.is_file():
         raise UserError(f"--resume: no {last} to continue from")

@@ -26,6 +26,7 @@ from tracker.inference.base import BackendOptions, InferenceBackend
 from tracker.inference.eager import EagerBackend
 from tracker.models import SGLATrack
 from tracker.names import BACKEND_NAMES
+
 _SPLIT_MODES = ("direct", "fixed", "full")
 
 
