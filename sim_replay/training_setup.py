@@ -21,7 +21,7 @@ root = "/data/GOT-10k/train"
 weight = 1.0
 
 [selection_fit]               # train --fit-selection: tracker.training.selection.SelectionFitConfig
-target = "accuracy"           # accuracy | similarity
+target = "similarity"         # similarity (paper) | accuracy
 pairs = 512
 
 [validation]

@@ -413,7 +413,7 @@ epochs = 5
     assert main(["train", "--config", str(cfg), "--out", str(out), "--quiet", "--fit-selection",
                  "--export", str(tmp_path / "w.pth.tar")]) == 0
     text = capsys.readouterr().out
-    assert "selection fit (accuracy, 12 pairs, 4 held out)" in text
+    assert "selection fit (similarity, 12 pairs, 4 held out)" in text
     report = json.loads((out / "selection_fit.json").read_text())
     assert set(report["mean_iou_fixed"]) == {str(k) for k in range(6, 12)}
     fitted = torch.load(out / "selection_fitted.pth.tar", weights_only=True)["net"]

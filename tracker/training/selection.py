@@ -46,8 +46,8 @@ class SelectionFitConfig:
 
     pairs: int = 512
     holdout: float = 0.25
-    target: str = "accuracy"
-    temperature: float = 0.05
+    target: str = "similarity"
+    temperature: float = 0.002
     epochs: int = 200
     batch_size: int = 64
     lr: float = 1e-3
