@@ -245,7 +245,7 @@ class FollowLoop:
         if sent:
             self.setpoints_sent += 1
         gimbal = False
-        if sent and cmd.gimbal_mode in ("rate", "angle"):
+        if sent and cmd.gimbal_mode in ("rate", "angle") and getattr(link.gimbal, "present", True):  # fixed camera: none
             try:
                 if cmd.gimbal_mode == "rate":
                     link.gimbal.set_rates(cmd.gimbal_pitch_rate_rad_s, cmd.gimbal_yaw_rate_rad_s)

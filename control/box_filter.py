@@ -8,6 +8,11 @@ measurement is a miss). Without accepted measurements the filter coasts: it only
 reports the coast time (s) and its growing position std (px). Optionally the camera's own rotation
 between frames (rad/s x dt) shifts the predicted centre through the intrinsics.
 
+The prediction is bounded once the image size is known (from the intrinsics passed to :meth:`predict`):
+the centre stays within the image plus ``prediction_margin_frac`` of its width/height on each side (the
+centre rate pointing further out is zeroed there) and the size within ``[1 px, 2 x image]``, so a long
+coast can never send the box (and every controller fed from it) thousands of pixels away.
+
 Uses ``filterpy.kalman.KalmanFilter`` (2.0.0); measurements are column vectors of shape ``(4, 1)``.
 """
 from __future__ import annotations
@@ -50,6 +55,7 @@ class BoxKalmanFilter:
         self._kf.H = np.hstack([np.eye(4), np.zeros((4, 4))])
         self._t_state_s: float | None = None
         self._t_last_update_s: float | None = None
+        self._image_size: tuple[int, int] | None = None  # (width, height) px, from the last intrinsics
 
     # ------------------------------------------------------------------ state
     @property
@@ -139,9 +145,41 @@ class BoxKalmanFilter:
             if math.isfinite(d_yaw) and math.isfinite(d_pitch) and (d_yaw or d_pitch):
                 u, v = intrinsics.rotate_pixel(self._kf.x[0, 0], self._kf.x[1, 0], d_yaw, d_pitch)
                 self._kf.x[0, 0], self._kf.x[1, 0] = u, v
-        self._kf.x[2, 0] = max(self._kf.x[2, 0], _MIN_SIZE_PX)
-        self._kf.x[3, 0] = max(self._kf.x[3, 0], _MIN_SIZE_PX)
+        if intrinsics is not None:
+            self._image_size = (intrinsics.width_px, intrinsics.height_px)
+        self._kf.x[:, 0] = self._bounded(self._kf.x[:, 0])
         self._t_state_s = float(t_s)
+
+    def prediction_bounds(self) -> tuple[float, float, float, float] | None:
+        """``(x_min, x_max, y_min, y_max)`` (pixels) the predicted centre is kept in, or ``None`` before the
+        image size is known."""
+        if self._image_size is None:
+            return None
+        w, h = self._image_size
+        m = self.config.prediction_margin_frac
+        return -m * w, (1.0 + m) * w, -m * h, (1.0 + m) * h
+
+    def _bounded(self, x: np.ndarray) -> np.ndarray:
+        """State ``x`` with the centre clamped to :meth:`prediction_bounds` (outward rate zeroed there) and the
+        size clamped to ``[1 px, 2 x image]``."""
+        x = x.copy()
+        bounds = self.prediction_bounds()
+        if bounds is None:
+            x[2], x[3] = max(x[2], _MIN_SIZE_PX), max(x[3], _MIN_SIZE_PX)
+            return x
+        for i, (lo, hi) in enumerate((bounds[:2], bounds[2:])):
+            if x[i] < lo:
+                x[i] = lo
+                x[i + 4] = max(x[i + 4], 0.0)
+            elif x[i] > hi:
+                x[i] = hi
+                x[i + 4] = min(x[i + 4], 0.0)
+        for i, limit in ((2, 2.0 * self._image_size[0]), (3, 2.0 * self._image_size[1])):
+            if x[i] < _MIN_SIZE_PX:
+                x[i], x[i + 4] = _MIN_SIZE_PX, max(x[i + 4], 0.0)
+            elif x[i] > limit:
+                x[i], x[i + 4] = limit, min(x[i + 4], 0.0)
+        return x
 
     def mahalanobis_sq(self, box_xywh: Sequence[float], score: float = 1.0) -> float:
         """Squared Mahalanobis distance of a box against the current prediction (dimensionless)."""
@@ -192,7 +230,7 @@ class BoxKalmanFilter:
         tracker's ``prior_box``. ``t_s`` before the state's time returns the current estimate."""
         self._require_started()
         dt = max(0.0, float(t_s) - self._t_state_s)
-        return self._box_from_state((self._transition(dt) @ self._kf.x)[:, 0])
+        return self._box_from_state(self._bounded((self._transition(dt) @ self._kf.x)[:, 0]))
 
     # ------------------------------------------------------------------ model
     @staticmethod

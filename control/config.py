@@ -52,6 +52,11 @@ class FilterConfig:
     rotation_compensation: bool = param(
         True, "-", "Shift the predicted box by the camera's own rotation (vehicle yaw, gimbal pitch/yaw) between frames."
     )
+    prediction_margin_frac: float = param(
+        0.25, "-", "Bound of the prediction (coasting): the box centre stays within the image plus this fraction of "
+        "its width/height on each side (its rate is zeroed at the bound), the box size within twice the image.",
+        ge=0.0, le=5.0,
+    )
 
 
 @dataclass

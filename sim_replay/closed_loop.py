@@ -70,6 +70,7 @@ class FlightOptions:
         on_frame: called after each processed frame with ``(frames processed, frames in the flight)``, once the
             frame's record line is written (a tuner scores the flight so far at checkpoints); an exception it
             raises ends the flight (shut down as at the end of the scenario) and propagates to the caller.
+        target_system: MAVLink system id of the vehicle (``connect``; PX4 SITL instance N has N + 1).
     """
 
     personality: str = "ardupilot"
@@ -86,6 +87,7 @@ class FlightOptions:
     progress: bool = False
     loop: LoopConfig = field(default_factory=LoopConfig)
     on_frame: Optional[Callable[[int, int], None]] = None
+    target_system: int = 1
 
 
 @dataclass
@@ -209,7 +211,8 @@ def fly(scenario: Scenario, tracker: Tracker, tracker_name: str, control: Contro
             url = options.connect
         try:
             link = AutopilotLink.connect(url, replay_link_config(url, control, discovery_timeout_s=15.0,
-                                                                 link_timeout_s=3.0))
+                                                                 link_timeout_s=3.0,
+                                                                 target_system=options.target_system))
         except LinkError as exc:
             raise UserError(f"cannot connect to the vehicle at {url}: {exc}") from None
         take_off(link, mock, scenario)
@@ -227,8 +230,8 @@ def take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scena
     height = scenario.vehicle.height_m
     kind = link.autopilot
     if kind is AutopilotKind.ARDUPILOT:
-        sim.set_mode("GUIDED")
-    sim.arm(retry_for_s=60.0)
+        _retry(lambda: sim.set_mode("GUIDED"), 90.0, "GUIDED mode (ArduPilot needs a position estimate)")
+    sim.arm(retry_for_s=90.0)
     sim.takeoff(height)
     pace = mock.cfg.speedup if mock is not None else 1.0
     sim.wait_until(lambda t: (t.relative_alt_m or 0.0) > height - 0.5, 60.0 + 2 * height / pace)
@@ -252,6 +255,21 @@ def take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scena
     wait_for(lambda: link.can_command.ok, 20.0, f"the follow mode to be active (mode {link.telemetry.mode})")
 
 
+def _retry(action: Callable[[], Any], timeout_s: float, what: str) -> None:
+    """Run ``action`` until it stops raising :class:`CommandRejected` (every second, for ``timeout_s``)."""
+    from app.mavlink.errors import CommandRejected
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            action()
+            return
+        except CommandRejected as exc:
+            if time.monotonic() >= deadline:
+                raise LinkError(f"simulation setup: {what} refused for {timeout_s:.0f} s: {exc}") from None
+            time.sleep(1.0)
+
+
 def _pose_from_mock(mock: MockAutopilot, placement: _Placement) -> tuple[CameraPose, float]:
     """Camera pose from the mock's true state, and the vehicle's true horizontal speed (m/s)."""
     _, _, st = mock.snapshot()
@@ -263,14 +281,29 @@ def _pose_from_mock(mock: MockAutopilot, placement: _Placement) -> tuple[CameraP
     return pose, math.hypot(st.velocity_ned_m_s[0], st.velocity_ned_m_s[1])
 
 
-def _pose_from_link(link: AutopilotLink, placement: _Placement) -> CameraPose:
+def _pose_from_link(link: AutopilotLink, placement: _Placement, fixed_camera_pitch_deg: float) -> CameraPose:
+    """Camera pose from what the real autopilot reports (nothing from the harness's own state).
+
+    With a v2 gimbal: the attitude of GIMBAL_DEVICE_ATTITUDE_STATUS as decoded per its flags (pitch relative
+    to the horizon, yaw relative to the heading), i.e. a stabilised camera. With a legacy mount: MOUNT_STATUS
+    angles, stabilised. Without a gimbal: a camera fixed to the body at ``fixed_camera_pitch_deg`` that tilts
+    with the vehicle's reported roll and pitch.
+    """
     t = link.telemetry
     pos = t.position_ned_m or (0.0, 0.0, -(t.relative_alt_m or 10.0))
     n, e = placement.to_world(pos[0], pos[1])
-    return CameraPose(n, e, max(0.1, t.relative_alt_m if t.relative_alt_m is not None else -pos[2]),
-                      (t.yaw_rad or 0.0) + placement.yaw0, t.gimbal_pitch_rad if t.gimbal_pitch_rad is not None
-                      else math.radians(-45.0), gimbal_yaw_rad=t.gimbal_yaw_rad or 0.0, stabilised=True,
-                      yaw_rate_rad_s=t.yaw_rate_rad_s or 0.0)
+    height = max(0.1, t.relative_alt_m if t.relative_alt_m is not None else -pos[2])
+    yaw = (t.yaw_rad or 0.0) + placement.yaw0
+    rate = t.yaw_rate_rad_s or 0.0
+    if not link.gimbal.present:
+        return CameraPose(n, e, height, yaw, math.radians(fixed_camera_pitch_deg), roll_rad=t.roll_rad or 0.0,
+                          pitch_rad=t.pitch_rad or 0.0, stabilised=False, yaw_rate_rad_s=rate)
+    if t.gimbal_source == "v2" and t.gimbal_pitch_horizon_rad is not None:
+        return CameraPose(n, e, height, yaw, t.gimbal_pitch_horizon_rad, gimbal_yaw_rad=t.gimbal_yaw_heading_rad or 0.0,
+                          stabilised=True, yaw_rate_rad_s=rate)
+    return CameraPose(n, e, height, yaw, t.gimbal_pitch_rad if t.gimbal_pitch_rad is not None
+                      else math.radians(fixed_camera_pitch_deg), gimbal_yaw_rad=t.gimbal_yaw_rad or 0.0,
+                      stabilised=True, yaw_rate_rad_s=rate)
 
 
 def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement, tracker: Tracker,
@@ -305,14 +338,18 @@ def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement
             if mock is not None:
                 advance_mock(mock, t0_sim + t_s)
             else:
+                # A real autopilot runs in real time: like a real camera, frames the loop had no time for are
+                # dropped (scenario time stays wall time, so the target and the vehicle share one clock).
                 lag = t0_wall + t_s - time.monotonic()
+                if lag < -1.0 / fps:
+                    continue
                 if lag > 0:
                     time.sleep(lag)
             _inject(k, t_s, fps, options, mock, link, events, recorder)
             if mock is not None:
                 pose, speed = _pose_from_mock(mock, placement)
             else:
-                pose = _pose_from_link(link, placement)
+                pose = _pose_from_link(link, placement, options.loop.fixed_camera_pitch_deg)
                 v = link.telemetry.velocity_ned_m_s
                 speed = math.hypot(v[0], v[1]) if v else math.nan
             stalled = (options.camera_stall_from_s is not None and t_s >= options.camera_stall_from_s

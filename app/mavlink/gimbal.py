@@ -1,5 +1,8 @@
 """Gimbal control: MAVLink gimbal protocol v2 with the legacy MAV_CMD_DO_MOUNT_CONTROL as fallback.
 
+Discovery (``protocol = "auto"``): v2 when the autopilot answers GIMBAL_MANAGER_INFORMATION, legacy when a
+mount reports MOUNT_STATUS (or a gimbal device its attitude), else ``none``: a fixed camera.
+
 Angles are radians relative to the vehicle body (pitch negative = down, yaw positive = right); rates are
 rad/s. v2: the link takes control with MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE and streams
 GIMBAL_MANAGER_SET_PITCHYAW (angles or rates, NaN for the unused pair). Legacy mounts take angles only
@@ -58,10 +61,30 @@ class GimbalControl:
         elif self.cfg.protocol == "v2":
             raise LinkError("gimbal.protocol is v2 but the autopilot did not answer GIMBAL_MANAGER_INFORMATION "
                             f"within {self.cfg.discovery_timeout_s} s")
-        else:
+        elif self.cfg.protocol == "legacy" or self._mount_reports():
             self.protocol = "legacy"
+        else:
+            # No gimbal manager and no mount telemetry: a fixed camera (e.g. ArduPilot without MNTn_TYPE,
+            # PX4 SIH). The follow logic then uses its fixed-camera model; nothing is sent to a gimbal.
+            self.protocol = "none"
+            log.warning("gimbal: none found (no GIMBAL_MANAGER_INFORMATION, no MOUNT_STATUS or "
+                        "GIMBAL_DEVICE_ATTITUDE_STATUS within %.1f s): flying with a fixed camera",
+                        self.cfg.discovery_timeout_s)
         log.info("gimbal: using %s protocol", self.protocol)
         return self.protocol
+
+    def _mount_reports(self) -> bool:
+        """True if a mount reports its attitude (MOUNT_STATUS or GIMBAL_DEVICE_ATTITUDE_STATUS seen, or
+        MOUNT_STATUS answered when requested)."""
+        if self._link.telemetry.gimbal_time_s is not None:
+            return True
+        msg = self._link.request_message("MOUNT_STATUS", timeout_s=self.cfg.discovery_timeout_s)
+        return msg is not None or self._link.telemetry.gimbal_time_s is not None
+
+    @property
+    def present(self) -> bool:
+        """True when a gimbal was found (protocol ``v2`` or ``legacy``); False for a fixed camera."""
+        return self.protocol in ("v2", "legacy")
 
     def take_control(self) -> None:
         """v2: become primary controller of the gimbal (MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE, -2 = myself)."""

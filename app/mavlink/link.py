@@ -550,16 +550,34 @@ class SimulationCommands:
         """Disarm (refused by the autopilot while flying)."""
         return self._link.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, [0])
 
-    def takeoff(self, altitude_m: float) -> CommandAck:
-        """MAV_CMD_NAV_TAKEOFF to ``altitude_m`` above home (ArduPilot: relative; PX4: converted to AMSL)."""
+    def takeoff(self, altitude_m: float, home_timeout_s: float = 30.0) -> CommandAck:
+        """MAV_CMD_NAV_TAKEOFF to ``altitude_m`` above home (ArduPilot: relative; PX4: converted to AMSL).
+
+        PX4 reads param 7 as an AMSL altitude and climbs to MIS_TAKEOFF_ALT (2.5 m) when it is NaN, so the
+        home altitude must be known: it is requested (HOME_POSITION) and awaited for ``home_timeout_s``
+        seconds; :class:`LinkError` if it never comes (nothing is sent then).
+        """
         if not (math.isfinite(altitude_m) and altitude_m > 0):
             raise ValueError(f"takeoff altitude {altitude_m!r} m must be > 0")
         if self._link.autopilot is AutopilotKind.PX4:
-            home = self._link.telemetry.home_alt_amsl_m
-            alt = (home + altitude_m) if home is not None else float("nan")
+            alt = self.home_alt_amsl_m(home_timeout_s) + altitude_m
         else:
             alt = altitude_m
         return self._link.command(mav.MAV_CMD_NAV_TAKEOFF, [0, 0, 0, float("nan"), float("nan"), float("nan"), alt])
+
+    def home_alt_amsl_m(self, timeout_s: float) -> float:
+        """The home altitude (m AMSL) from HOME_POSITION, requested every 2 s until it arrives or ``timeout_s``
+        passes (:class:`LinkError`)."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            home = self._link.telemetry.home_alt_amsl_m
+            if home is not None and math.isfinite(home):
+                return home
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise LinkError(f"no HOME_POSITION within {timeout_s:.0f} s: the takeoff altitude (AMSL) "
+                                "cannot be computed; is the vehicle's position estimate ready?")
+            self._link.request_message("HOME_POSITION", timeout_s=min(2.0, left))
 
     def wait_until(self, predicate: Callable[[Telemetry], bool], timeout_s: float) -> Telemetry:
         """Poll telemetry until ``predicate`` holds; raises :class:`LinkError` after ``timeout_s``."""

@@ -2,7 +2,10 @@
 
 Frames and units: attitude in radians (roll, pitch, yaw from north, clockwise positive); local
 position/velocity NED in metres and m/s; global position in degrees and metres AMSL; relative altitude in
-metres above home (up positive); gimbal pitch/yaw in radians relative to the vehicle body. Every group
+metres above home (up positive); gimbal pitch/yaw in radians relative to the vehicle body (from
+GIMBAL_DEVICE_ATTITUDE_STATUS decoded per its flags, see :mod:`app.mavlink.gimbal_attitude`, and rotated into
+the body with the latest attitude; ``gimbal_pitch_horizon_rad`` / ``gimbal_yaw_heading_rad`` keep the
+reported pitch relative to the horizon and yaw relative to the heading). Every group
 has the companion computer's receive time (``time.monotonic()`` seconds) in a ``*_time_s`` field,
 ``None`` until the first message of that group arrived.
 """
@@ -13,8 +16,8 @@ import time
 from dataclasses import dataclass, replace
 from typing import Any
 
-from app.mavlink._pymavlink import mav
 from app.mavlink.geometry import quaternion_to_euler
+from app.mavlink.gimbal_attitude import GimbalAttitude, body_relative_angles, decode_attitude_status
 from app.mavlink.modes import AutopilotKind, decode_heartbeat
 
 LANDED_STATE_NAMES = {0: "UNDEFINED", 1: "ON_GROUND", 2: "IN_AIR", 3: "TAKEOFF", 4: "LANDING"}
@@ -60,6 +63,10 @@ class Telemetry:
     sys_status_time_s: float | None = None
     gimbal_pitch_rad: float | None = None
     gimbal_yaw_rad: float | None = None
+    gimbal_roll_horizon_rad: float | None = None
+    gimbal_pitch_horizon_rad: float | None = None
+    gimbal_yaw_heading_rad: float | None = None
+    gimbal_yaw_frame: str | None = None
     gimbal_source: str | None = None
     gimbal_time_s: float | None = None
     flight_sw_version: int | None = None
@@ -86,12 +93,12 @@ def update_telemetry(t: Telemetry, msg: Any, now_s: float | None = None) -> Tele
         return replace(t, autopilot=hb.kind, vehicle_type=hb.vehicle_type, mode=hb.mode, custom_mode=hb.custom_mode,
                        armed=hb.armed, system_status=hb.system_status, heartbeat_time_s=now)
     if kind == "ATTITUDE":
-        return replace(t, roll_rad=msg.roll, pitch_rad=msg.pitch, yaw_rad=msg.yaw, yaw_rate_rad_s=msg.yawspeed,
-                       attitude_time_s=now)
+        return _with_body_gimbal(replace(t, roll_rad=msg.roll, pitch_rad=msg.pitch, yaw_rad=msg.yaw,
+                                         yaw_rate_rad_s=msg.yawspeed, attitude_time_s=now))
     if kind == "ATTITUDE_QUATERNION" and (t.attitude_time_s is None or now - t.attitude_time_s > 0.5):
         roll, pitch, yaw = quaternion_to_euler((msg.q1, msg.q2, msg.q3, msg.q4))
-        return replace(t, roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw, yaw_rate_rad_s=msg.yawspeed,
-                       attitude_time_s=now)
+        return _with_body_gimbal(replace(t, roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw, yaw_rate_rad_s=msg.yawspeed,
+                                         attitude_time_s=now))
     if kind == "LOCAL_POSITION_NED":
         return replace(t, position_ned_m=(msg.x, msg.y, msg.z), velocity_ned_m_s=(msg.vx, msg.vy, msg.vz),
                        local_position_time_s=now)
@@ -110,13 +117,26 @@ def update_telemetry(t: Telemetry, msg: Any, now_s: float | None = None) -> Tele
         return replace(t, sensors_health=msg.onboard_control_sensors_health,
                        battery_remaining_pct=msg.battery_remaining, sys_status_time_s=now)
     if kind == "GIMBAL_DEVICE_ATTITUDE_STATUS":
-        _, pitch, yaw = quaternion_to_euler(msg.q)
-        if msg.flags & mav.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME and t.yaw_rad is not None:
-            yaw = math.atan2(math.sin(yaw - t.yaw_rad), math.cos(yaw - t.yaw_rad))
-        return replace(t, gimbal_pitch_rad=pitch, gimbal_yaw_rad=yaw, gimbal_source="v2", gimbal_time_s=now)
+        att = decode_attitude_status(list(msg.q), int(msg.flags), t.yaw_rad)
+        if att is None:  # earth-frame yaw before the vehicle's yaw is known, or a NaN quaternion
+            return None
+        return _with_body_gimbal(replace(t, gimbal_roll_horizon_rad=att.roll_rad, gimbal_pitch_horizon_rad=att.pitch_rad,
+                                         gimbal_yaw_heading_rad=att.yaw_heading_rad, gimbal_yaw_frame=att.yaw_frame,
+                                         gimbal_source="v2", gimbal_time_s=now))
     if kind == "MOUNT_STATUS" and (t.gimbal_source != "v2" or t.gimbal_time_s is None or now - t.gimbal_time_s > 1.0):
         return replace(t, gimbal_pitch_rad=math.radians(msg.pointing_a / 100.0),
                        gimbal_yaw_rad=math.radians(msg.pointing_c / 100.0), gimbal_source="mount", gimbal_time_s=now)
     if kind == "AUTOPILOT_VERSION":
         return replace(t, flight_sw_version=msg.flight_sw_version)
     return None
+
+
+def _with_body_gimbal(t: Telemetry) -> Telemetry:
+    """``t`` with the body-relative gimbal angles recomputed from the decoded v2 gimbal attitude and the latest
+    vehicle attitude (unchanged when either is missing, or the gimbal source is the legacy MOUNT_STATUS)."""
+    if t.gimbal_source != "v2" or t.gimbal_pitch_horizon_rad is None or t.gimbal_yaw_heading_rad is None:
+        return t
+    att = GimbalAttitude(t.gimbal_roll_horizon_rad or 0.0, t.gimbal_pitch_horizon_rad, t.gimbal_yaw_heading_rad,
+                         t.gimbal_yaw_frame or "vehicle")
+    pitch, yaw = body_relative_angles(att, t.roll_rad or 0.0, t.pitch_rad or 0.0)
+    return replace(t, gimbal_pitch_rad=pitch, gimbal_yaw_rad=yaw)

@@ -17,7 +17,8 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 from app.mavlink._pymavlink import mav
-from app.mavlink.geometry import body_to_ned_xy, euler_to_quaternion, wrap_pi
+from app.mavlink.geometry import body_to_ned_xy, euler_to_quaternion, rotation_to_quaternion, wrap_pi
+from control.camera_model import ned_from_body, rot_y, rot_z
 from app.mavlink.modes import AutopilotKind
 from sim_replay.mock_autopilot.config import MockConfig
 from sim_replay.mock_autopilot.dynamics import GimbalModel, MultirotorModel, VehicleState
@@ -682,7 +683,12 @@ class MockAutopilot:
         if self.cfg.gimbal.protocol != "v2":
             return None
         g = self.gimbal.state
-        q = euler_to_quaternion(0.0, g.pitch_rad, g.yaw_rad)
+        # The simulated gimbal is body-mounted (angles relative to the body). The protocol reports the attitude
+        # with roll/pitch relative to the horizon and yaw relative to the heading (YAW_IN_VEHICLE_FRAME): the
+        # camera's attitude in the heading-aligned frame, i.e. body roll/pitch then the gimbal's yaw/pitch.
+        st = self.model.state
+        cam = ned_from_body(st.roll_rad, st.pitch_rad, 0.0) @ rot_z(g.yaw_rad) @ rot_y(g.pitch_rad)
+        q = rotation_to_quaternion(cam)
         flags = mav.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME | mav.GIMBAL_DEVICE_FLAGS_ROLL_LOCK | \
             mav.GIMBAL_DEVICE_FLAGS_PITCH_LOCK
         return self._encoder.gimbal_device_attitude_status_encode(

@@ -162,3 +162,29 @@ def test_time_going_backwards_and_bad_boxes_raise() -> None:
         f.update((float("nan"), 0, 10, 10))
     with pytest.raises(ValueError, match="non-positive size"):
         f.update((0, 0, 0, 10))
+
+
+def test_coasting_prediction_stays_within_the_image_plus_margin() -> None:
+    # A target last seen moving fast to the right, then 20 s of misses (issue 14: the coasting box drifted to
+    # x = +6,400 px and the controllers followed it).
+    intr = CameraIntrinsics.from_fov(640, 480, math.radians(80.0))
+    f = BoxKalmanFilter()  # default prediction_margin_frac: 0.25
+    t = 0.0
+    for k in range(15):
+        t = k / 15
+        f.step(t, (200.0 + 300.0 * t, 250.0 - 150.0 * t, 40.0 + 20.0 * t, 40.0), intrinsics=intr)
+    assert f.velocity_px_s[0] > 150.0
+    for k in range(1, 301):
+        f.step(t + k / 15, None, intrinsics=intr)
+        cx, cy = center(f.box_xywh)
+        assert -0.25 * 640 - 1e-6 <= cx <= 1.25 * 640 + 1e-6 and -0.25 * 480 - 1e-6 <= cy <= 1.25 * 480 + 1e-6
+        assert 1.0 <= f.box_xywh[2] <= 2 * 640 and 1.0 <= f.box_xywh[3] <= 2 * 480
+    assert center(f.box_xywh)[0] == pytest.approx(1.25 * 640)
+    assert f.velocity_px_s[0] == 0.0  # no rate pushing further out at the bound
+    # the tracker's prior (predict_box) is bounded the same way, however far ahead it looks
+    far = f.predict_box(t + 1000.0)
+    assert center(far)[0] <= 1.25 * 640 + 1e-6 and center(far)[1] >= -0.25 * 480 - 1e-6
+    # a target seen again inside the image is taken back at once (the bound does not stick)
+    f.step(t + 21.0, (500.0, 100.0, 60.0, 40.0), intrinsics=intr)
+    f.step(t + 21.1, (500.0, 100.0, 60.0, 40.0), intrinsics=intr)
+    assert center(f.box_xywh)[0] < 1.25 * 640

@@ -1,0 +1,122 @@
+"""Rules the real autopilots showed (issue 14), reproduced on the mock and on decoded byte streams:
+
+* PX4 reads MAV_CMD_NAV_TAKEOFF's altitude as AMSL: sent before home is known it is NaN and PX4 climbs only
+  to its default 2.5 m;
+* a vehicle without a gimbal (ArduPilot without MNTn_TYPE, PX4 SIH) answers no gimbal request: it must be
+  flown with the fixed-camera model, not waited on;
+* GIMBAL_DEVICE_ATTITUDE_STATUS reports pitch relative to the horizon and yaw relative to the heading or to
+  north (per its flags): the body-relative angles the follow logic uses must point the same optical axis.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from app.mavlink._pymavlink import mav
+from app.mavlink.config import GimbalConfig
+from app.mavlink.geometry import euler_to_quaternion
+from app.mavlink.telemetry import Telemetry, update_telemetry
+from control.camera_model import CameraIntrinsics, camera_ray_ned
+from sim_replay.closed_loop import take_off
+from sim_replay.mock_autopilot import GimbalModelConfig
+from sim_replay.mock_autopilot.config import DEFAULT_TELEMETRY_RATES_HZ
+from sim_replay.synthetic.scenario import load_scenario
+
+from mavlink_helpers import wait_until
+
+_ENC = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+_INTR = CameraIntrinsics.from_fov(640, 480, math.radians(80.0))
+
+
+def _attitude(t: Telemetry, roll: float, pitch: float, yaw: float) -> Telemetry:
+    return update_telemetry(t, _ENC.attitude_encode(0, roll, pitch, yaw, 0.0, 0.0, 0.0), 0.0)
+
+
+def _gimbal(t: Telemetry, q, flags: int) -> Telemetry:
+    msg = _ENC.gimbal_device_attitude_status_encode(0, 0, 0, flags, list(q), 0.0, 0.0, 0.0, 0, math.nan, math.nan, 1)
+    out = update_telemetry(t, msg, 0.0)
+    assert out is not None
+    return out
+
+
+def _axis(t: Telemetry) -> np.ndarray:
+    """The optical axis (NED) the follow logic's camera model derives from the telemetry."""
+    return camera_ray_ned(_INTR, _INTR.cx_px, _INTR.cy_px, t.roll_rad, t.pitch_rad, t.yaw_rad,
+                          t.gimbal_pitch_rad, t.gimbal_yaw_rad)
+
+
+def _expected_axis(pitch_horizon: float, yaw_north: float) -> np.ndarray:
+    return np.array([math.cos(pitch_horizon) * math.cos(yaw_north), math.cos(pitch_horizon) * math.sin(yaw_north),
+                     -math.sin(pitch_horizon)])
+
+
+# vehicle in cruise: nose 12 degrees down, rolled 5 degrees right, heading 60 degrees
+ROLL, PITCH, YAW = math.radians(5.0), math.radians(-12.0), math.radians(60.0)
+CAM_PITCH, CAM_YAW_REL = math.radians(-45.0), math.radians(20.0)
+
+
+@pytest.mark.parametrize("flags, yaw_in_q", [
+    (mav.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME | mav.GIMBAL_DEVICE_FLAGS_ROLL_LOCK
+     | mav.GIMBAL_DEVICE_FLAGS_PITCH_LOCK, CAM_YAW_REL),                         # ArduPilot's flags
+    (mav.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME | mav.GIMBAL_DEVICE_FLAGS_ROLL_LOCK
+     | mav.GIMBAL_DEVICE_FLAGS_PITCH_LOCK, YAW + CAM_YAW_REL),                   # yaw from north
+    (mav.GIMBAL_DEVICE_FLAGS_YAW_LOCK, YAW + CAM_YAW_REL),                       # older senders: lock = north
+    (0, CAM_YAW_REL),                                                            # older senders: follow
+], ids=["vehicle-frame", "earth-frame", "yaw-lock", "no-frame-flags"])
+def test_gimbal_attitude_is_decoded_per_its_flags(flags, yaw_in_q) -> None:
+    t = _attitude(Telemetry(), ROLL, PITCH, YAW)
+    t = _gimbal(t, euler_to_quaternion(0.0, CAM_PITCH, yaw_in_q), int(flags))
+    # the body-relative angles point the camera where the autopilot says it points
+    np.testing.assert_allclose(_axis(t), _expected_axis(CAM_PITCH, YAW + CAM_YAW_REL), atol=1e-6)
+    assert t.gimbal_pitch_horizon_rad == pytest.approx(CAM_PITCH, abs=1e-6)
+    assert t.gimbal_yaw_heading_rad == pytest.approx(CAM_YAW_REL, abs=1e-6)
+    # a stabilised camera keeps pointing there when the vehicle's attitude changes
+    t = _attitude(t, -ROLL, 2 * PITCH, YAW)
+    np.testing.assert_allclose(_axis(t), _expected_axis(CAM_PITCH, YAW + CAM_YAW_REL), atol=1e-6)
+
+
+def test_earth_frame_yaw_waits_for_the_vehicle_heading() -> None:
+    msg = _ENC.gimbal_device_attitude_status_encode(0, 0, 0, mav.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME,
+                                                    list(euler_to_quaternion(0.0, -0.5, 1.0)), 0.0, 0.0, 0.0, 0,
+                                                    math.nan, math.nan, 1)
+    assert update_telemetry(Telemetry(), msg, 0.0) is None  # no heading yet: nothing decoded, nothing guessed
+
+
+def test_px4_takeoff_altitude_is_amsl_once_home_is_known(harness) -> None:
+    # PX4 sends HOME_POSITION only when asked here (as after a fresh start): the old takeoff sent NaN and the
+    # vehicle climbed to PX4's default 2.5 m.
+    rates = dict(DEFAULT_TELEMETRY_RATES_HZ, HOME_POSITION=0.0)
+    mock, ports = harness.mock("px4", telemetry_rates_hz=rates)
+    link = harness.link(ports[0], stream_rates_hz={"HEARTBEAT": 4.0, "GLOBAL_POSITION_INT": 10.0,
+                                                   "EXTENDED_SYS_STATE": 4.0, "HOME_POSITION": 0.0})
+    assert link.telemetry.home_alt_amsl_m is None
+    link.simulation.arm()
+    link.simulation.takeoff(8.0)
+    t = link.simulation.wait_until(lambda t: (t.relative_alt_m or 0.0) > 7.5, 30.0)
+    assert t.home_alt_amsl_m == pytest.approx(mock.home[2], abs=0.01)
+
+
+def test_px4_takeoff_without_home_fails_clearly_and_sends_nothing(harness) -> None:
+    rates = dict(DEFAULT_TELEMETRY_RATES_HZ, HOME_POSITION=0.0)
+    mock, ports = harness.mock("px4", telemetry_rates_hz=rates)
+    link = harness.link(ports[0], stream_rates_hz={"HEARTBEAT": 4.0, "HOME_POSITION": 0.0})
+    link.request_message = lambda name, timeout_s=2.0: None  # an autopilot that never reports home
+    link.simulation.arm()
+    with pytest.raises(Exception, match="no HOME_POSITION within 1 s"):
+        link.simulation.takeoff(8.0, home_timeout_s=1.0)
+    assert mock.snapshot()[2].altitude_m < 0.1
+
+
+@pytest.mark.parametrize("personality", ["ardupilot", "px4"])
+def test_vehicle_without_gimbal_sets_up_as_a_fixed_camera(harness, personality) -> None:
+    mock, ports = harness.mock(personality, gimbal=GimbalModelConfig(protocol="none"))
+    link = harness.link(ports[0], gimbal=GimbalConfig(protocol="auto", discovery_timeout_s=0.5))
+    assert link.gimbal.protocol == "none" and not link.gimbal.present
+    scenario = load_scenario("straight_road")
+    if personality == "ardupilot":
+        take_off(link, mock, scenario)  # before: "timed out after 20 s waiting for the gimbal ..."
+        wait_until(lambda: link.can_command.ok, 5.0, "follow mode")
+        assert link.telemetry.relative_alt_m > scenario.vehicle.height_m - 0.6
+        assert link.telemetry.gimbal_pitch_rad is None
