@@ -11,6 +11,7 @@ inputs gives a ``HOLD`` with a reason, never a NaN setpoint.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -302,7 +303,13 @@ class Follower:
         if telemetry is None or not isinstance(telemetry, VehicleTelemetry) or telemetry.invalid_fields() or not gimbal:
             return FollowCommand.hold_command(reason, yaw_rate_rad_s=yaw_rate_rad_s)
         hold = FollowCommand.hold_command(reason, telemetry.gimbal_pitch_rad, telemetry.gimbal_yaw_rad, yaw_rate_rad_s)
-        return self.limits.apply(hold, telemetry)[0]
+        hold = self.limits.apply(hold, telemetry)[0]
+        if self.config.gimbal.mode == "rate" and hold.gimbal_mode == "angle":
+            # Rate-controlled gimbal: hold = stop where it is (zero rates). Re-sending the reported angle as a
+            # target would drift wherever the reported and commanded frames differ (e.g. a servo mount that
+            # reports body-frame angles but takes earth-frame targets) and would never stop a rate in flight.
+            hold = dataclasses.replace(hold, gimbal_mode="rate", gimbal_pitch_rate_rad_s=0.0, gimbal_yaw_rate_rad_s=0.0)
+        return hold
 
     def _result(self, t_s: float, command: FollowCommand, transitions: list[Transition],
                 update: FilterUpdate | None = None, geometry: TargetGeometry | None = None,

@@ -5,7 +5,9 @@ mount reports MOUNT_STATUS (or a gimbal device its attitude), else ``none``: a f
 
 Angles are radians relative to the vehicle body (pitch negative = down, yaw positive = right); rates are
 rad/s. v2: the link takes control with MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE and streams
-GIMBAL_MANAGER_SET_PITCHYAW (angles or rates, NaN for the unused pair). Legacy mounts take angles only
+GIMBAL_MANAGER_SET_PITCHYAW (angles or rates, NaN for the unused pair); angles go on the wire in the
+protocol's frame (pitch relative to the horizon, yaw relative to the heading), converted with the vehicle's
+reported roll and pitch. Legacy mounts take angles only
 (in degrees on the wire), so rates are integrated into angle targets.
 """
 from __future__ import annotations
@@ -18,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 from app.mavlink._pymavlink import mav
 from app.mavlink.config import GimbalConfig
 from app.mavlink.errors import LinkError
+from app.mavlink.gimbal_attitude import horizon_angles
 
 if TYPE_CHECKING:  # pragma: no cover
     from app.mavlink.link import AutopilotLink
@@ -111,9 +114,12 @@ class GimbalControl:
         pitch = _clamp(pitch_rad, *self.pitch_limits_rad)
         yaw = _clamp(yaw_rad, *self.yaw_limits_rad)
         if self.protocol == "v2":
+            # The protocol's angles: pitch relative to the horizon, yaw relative to the heading (no YAW_LOCK).
+            t = self._link.telemetry
+            wire_pitch, wire_yaw = horizon_angles(pitch, yaw, t.roll_rad or 0.0, t.pitch_rad or 0.0)
             self._link.send_message(self._link.encoder.gimbal_manager_set_pitchyaw_encode(
                 self._link.cfg.target_system, self._link.cfg.target_component, 0, self.cfg.gimbal_device_id,
-                pitch, yaw, _NAN, _NAN))
+                wire_pitch, wire_yaw, _NAN, _NAN))
         else:
             self._mount_control(pitch, yaw)
         return pitch, yaw

@@ -88,3 +88,13 @@ def body_relative_angles(att: GimbalAttitude, vehicle_roll_rad: float, vehicle_p
 def optical_axis_ned(att: GimbalAttitude, vehicle_yaw_rad: float) -> np.ndarray:
     """Unit optical axis in NED for the decoded attitude and the vehicle's yaw (for checks and rendering)."""
     return (rot_z(vehicle_yaw_rad + att.yaw_heading_rad) @ rot_y(att.pitch_rad) @ rot_x(att.roll_rad))[:, 0]
+
+
+def horizon_angles(body_pitch_rad: float, body_yaw_rad: float, vehicle_roll_rad: float,
+                   vehicle_pitch_rad: float) -> tuple[float, float]:
+    """The inverse of :func:`body_relative_angles` for a camera without roll: (pitch relative to the horizon,
+    yaw relative to the heading) of the optical axis at body-relative ``(body_pitch_rad, body_yaw_rad)``, the
+    frame GIMBAL_MANAGER_SET_PITCHYAW angles are given in (without GIMBAL_MANAGER_FLAGS_YAW_LOCK)."""
+    axis = (ned_from_body(vehicle_roll_rad, vehicle_pitch_rad, 0.0) @ rot_z(body_yaw_rad) @ rot_y(body_pitch_rad))[:, 0]
+    return (math.atan2(-float(axis[2]), math.hypot(float(axis[0]), float(axis[1]))),
+            math.atan2(float(axis[1]), float(axis[0])))

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 from app.mavlink._pymavlink import mav
+from app.mavlink.gimbal_attitude import GimbalAttitude, body_relative_angles
 from app.mavlink.geometry import body_to_ned_xy, euler_to_quaternion, rotation_to_quaternion, wrap_pi
 from control.camera_model import ned_from_body, rot_y, rot_z
 from app.mavlink.modes import AutopilotKind
@@ -466,6 +467,11 @@ class MockAutopilot:
             cur_p, cur_y = self.gimbal.state.pitch_rad, self.gimbal.state.yaw_rad
             if math.isfinite(yaw) and flags & mav.GIMBAL_MANAGER_FLAGS_YAW_LOCK:
                 yaw = wrap_pi(yaw - self.model.state.yaw_rad)
+            st = self.model.state
+            if math.isfinite(pitch) and math.isfinite(yaw):
+                # protocol angles (pitch from the horizon, yaw from the heading) -> this body-mounted gimbal's
+                # angles at the vehicle's current attitude
+                pitch, yaw = body_relative_angles(GimbalAttitude(0.0, pitch, yaw, "vehicle"), st.roll_rad, st.pitch_rad)
             self.gimbal.set_angles(pitch if math.isfinite(pitch) else cur_p, yaw if math.isfinite(yaw) else cur_y)
         elif math.isfinite(pitch_rate) or math.isfinite(yaw_rate):
             self.gimbal.set_rates(pitch_rate if math.isfinite(pitch_rate) else 0.0,

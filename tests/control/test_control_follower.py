@@ -205,14 +205,25 @@ def test_height_band_blocks_descent_below_min_and_climb_above_max() -> None:
 
 
 def test_gimbal_stops_at_its_pitch_limit() -> None:
-    f, t = engaged()
-    low_box = (300.0, 440.0, 20.0, 30.0)  # target far below centre: gimbal wants to pitch down
+    # Engaged with the gimbal already at its limit (a 90 degree jump of the reported gimbal between two frames
+    # would move the rotation-compensated prediction out of the image, to its bound).
     at_limit = VehicleTelemetry(gimbal_pitch_rad=math.radians(-90))
+    f = Follower(ControlConfig())
+    f.start(0.0)
+    t = 0.0
+    for _ in range(f.config.state_machine.acquire_frames):
+        t += 0.05
+        assert f.step(t, BOX, 0.9, at_limit, intrinsics=CAM).state is not FollowState.LOST
+    assert f.state is FollowState.FOLLOWING
+    low_box = (300.0, 440.0, 20.0, 30.0)  # target far below centre: gimbal wants to pitch down
+    following = 0
     for i in range(30):
         step = f.step(t + 0.05 * (i + 1), low_box, 0.9, at_limit, intrinsics=CAM)
         if step.state is FollowState.FOLLOWING:
+            following += 1
             assert step.command.gimbal_pitch_rate_rad_s == 0.0
             assert step.command.gimbal_pitch_rad == pytest.approx(math.radians(-90))
+    assert following > 20
 
 
 def test_lost_yaw_search_is_bounded_and_finishes() -> None:
@@ -296,3 +307,19 @@ def test_vehicle_follows_the_gimbal_yaw_or_keeps_its_heading() -> None:
     assert c.yaw_rate_rad_s > 0.0 and c.gimbal_yaw_rate_rad_s == pytest.approx(0.0, abs=1e-3)
     cfg.gimbal.vehicle_follows_gimbal_yaw = False
     assert _settled_command(cfg, centred, looking_right).yaw_rate_rad_s == 0.0
+
+
+def test_lost_with_a_rate_gimbal_stops_it_instead_of_re_sending_its_reported_angle() -> None:
+    # Re-sending the reported angle as a target drifts when the reported and commanded frames differ (issue 14);
+    # a rate gimbal holds by stopping.
+    f, t = engaged()
+    tel = VehicleTelemetry(gimbal_pitch_rad=math.radians(-40), pitch_rad=math.radians(-8))
+    seen_lost = False
+    for _ in range(int(10 / 0.05)):
+        t += 0.05
+        step = f.step(t, None, 0.0, tel, intrinsics=CAM)
+        if step.state in (FollowState.LOST, FollowState.ACQUIRING):
+            seen_lost = True
+            assert step.command.gimbal_mode == "rate"
+            assert step.command.gimbal_pitch_rate_rad_s == 0.0 and step.command.gimbal_yaw_rate_rad_s == 0.0
+    assert seen_lost

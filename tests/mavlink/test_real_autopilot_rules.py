@@ -120,3 +120,15 @@ def test_vehicle_without_gimbal_sets_up_as_a_fixed_camera(harness, personality) 
         wait_until(lambda: link.can_command.ok, 5.0, "follow mode")
         assert link.telemetry.relative_alt_m > scenario.vehicle.height_m - 0.6
         assert link.telemetry.gimbal_pitch_rad is None
+
+
+def test_gimbal_angle_commands_go_out_relative_to_the_horizon() -> None:
+    from app.mavlink.gimbal_attitude import GimbalAttitude, body_relative_angles, horizon_angles
+
+    # body-relative -> protocol frame -> body-relative is the identity (camera without roll)
+    for gp, gy in [(-0.7, 0.3), (-1.2, -0.8), (0.2, 0.0)]:
+        ph, yh = horizon_angles(gp, gy, ROLL, PITCH)
+        assert body_relative_angles(GimbalAttitude(0.0, ph, yh, "vehicle"), ROLL, PITCH) == pytest.approx((gp, gy), abs=1e-9)
+    # level flight: the frames coincide; nose down 12 degrees: a camera 45 degrees down on the body looks 57 down
+    assert horizon_angles(CAM_PITCH, 0.0, 0.0, 0.0) == pytest.approx((CAM_PITCH, 0.0))
+    assert horizon_angles(CAM_PITCH, 0.0, 0.0, PITCH)[0] == pytest.approx(CAM_PITCH + PITCH)

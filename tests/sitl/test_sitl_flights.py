@@ -1,0 +1,105 @@
+"""The product against the real autopilots (issue 14): ArduPilot Copter SITL with and without its simulated
+servo gimbal, and PX4 SITL with the SIH quadrotor. Each test starts its own SITL (fresh parameters, own ports)
+and kills it afterwards; all skip when the SITL binaries are not configured (``ARDUPILOT_SITL`` /
+``PX4_SITL``, see ``tools/sitl/README.md``). Everything runs in real time (about 1-2 minutes per test).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import pytest
+
+from app.commands.control_options import simulation_base_config
+from app.commands.tracker_options import make_tracker
+from app.flight_record import read_record
+from app.mavlink.link import AutopilotLink
+from sim_replay.closed_loop import FlightOptions, control_for_scenario, fly, replay_link_config, take_off
+from sim_replay.report.metrics import compute_metrics
+from sim_replay.sitl_process import SitlProcess
+from sim_replay.synthetic.scenario import load_scenario
+
+pytestmark = [pytest.mark.slow, pytest.mark.sitl]
+
+#: Done-when of issue 14: the target in frame for at least this fraction of the flight.
+MIN_IN_FRAME = 0.95
+
+
+def _link(sitl: SitlProcess) -> AutopilotLink:
+    scenario = load_scenario("default")
+    control = control_for_scenario(simulation_base_config(None), scenario)
+    return AutopilotLink.connect(sitl.url, replay_link_config(sitl.url, control, discovery_timeout_s=30.0,
+                                                              link_timeout_s=3.0, target_system=sitl.system_id))
+
+
+def test_px4_takeoff_climbs_to_the_requested_height(px4_sitl: SitlProcess) -> None:
+    # Before: the altitude went out as NaN (home not known yet), PX4 logged "Using default takeoff altitude:
+    # 2.5 m", climbed to 2.5 m and held (mode HOLD).
+    link = _link(px4_sitl)
+    try:
+        link.simulation.arm(retry_for_s=60.0)
+        link.simulation.takeoff(15.0)
+        t = link.simulation.wait_until(lambda t: (t.relative_alt_m or 0.0) > 14.5, 60.0)
+        assert t.home_alt_amsl_m is not None
+        assert "Using default takeoff altitude" not in px4_sitl.log_tail(200_000)
+    finally:
+        link.close()
+
+
+def test_ardupilot_without_gimbal_sets_up_with_a_fixed_camera(ardupilot_sitl: SitlProcess) -> None:
+    # Before: "timed out after 20 s waiting for the gimbal to reach its start angle" (there is no gimbal).
+    link = _link(ardupilot_sitl)
+    try:
+        assert link.gimbal.protocol == "none" and not link.gimbal.present
+        scenario = load_scenario("default")
+        take_off(link, None, scenario)
+        assert link.can_command.ok
+        assert link.telemetry.relative_alt_m > scenario.vehicle.height_m - 1.0
+    finally:
+        link.close()
+
+
+def _tracker():
+    """The tracker ``sglafollow replay`` flies by default (SGLATrack with the project's weights)."""
+    tracker, name, _ = make_tracker(argparse.Namespace(tracker=None, checkpoint=None, backend="auto", threads=None))
+    return tracker, name
+
+
+def fly_default_scenario(sitl: SitlProcess, out: Path, duration_s: float | None = None) -> dict[str, object]:
+    """``replay --connect`` of the default scenario against ``sitl``; the flight's metrics as a dict."""
+    scenario = load_scenario("default")
+    control = control_for_scenario(simulation_base_config(None), scenario)
+    tracker, name = _tracker()
+    record = out / "record.jsonl"
+    result = fly(scenario, tracker, name, control,
+                 FlightOptions(connect=sitl.url, target_system=sitl.system_id, duration_s=duration_s,
+                               record_path=record))
+    m = compute_metrics(read_record(record))
+    return {"frames": result.frames, "final_state": result.final_state,
+            "in_frame": m.target_in_frame_ratio,
+            "distance_error_m": m.distance_error.mean_m if m.distance_error is not None else math.nan,
+            "lost_episodes": m.lost_episodes.count}
+
+
+@pytest.mark.parametrize("ardupilot_sitl", [True], indirect=True, ids=["gimbal"])
+def test_ardupilot_with_servo_gimbal_keeps_the_target_in_frame(ardupilot_sitl: SitlProcess, tmp_path: Path) -> None:
+    # Before: the gimbal pitch oscillated at +-40 deg/s, the target was lost after 2 s (in frame 7 %).
+    m = fly_default_scenario(ardupilot_sitl, tmp_path)
+    print(m)
+    assert m["in_frame"] >= MIN_IN_FRAME, m
+    assert m["final_state"] == "following", m
+
+
+def test_ardupilot_fixed_camera_keeps_the_target_in_frame(ardupilot_sitl: SitlProcess, tmp_path: Path) -> None:
+    m = fly_default_scenario(ardupilot_sitl, tmp_path)
+    print(m)
+    assert m["in_frame"] >= MIN_IN_FRAME, m
+    assert m["final_state"] == "following", m
+
+
+def test_px4_sih_fixed_camera_keeps_the_target_in_frame(px4_sitl: SitlProcess, tmp_path: Path) -> None:
+    m = fly_default_scenario(px4_sitl, tmp_path)
+    print(m)
+    assert m["in_frame"] >= MIN_IN_FRAME, m
+    assert m["final_state"] == "following", m
