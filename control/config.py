@@ -120,6 +120,11 @@ class GimbalConfig(_AngularLoopRadians):
     )
     deadband_deg: float = param(0.3, "deg", "Angular errors smaller than this are treated as zero.", ge=0.0, le=20.0)
     max_accel_deg_s2: float = param(480.0, "deg/s^2", "Slew limit of the gimbal rate command.", gt=0.0)
+    max_gain_per_frame: float = param(
+        0.6, "-", "Largest loop gain per frame, kp x frame interval: at slow frame rates (a rate command acts for a "
+        "whole interval before the next measurement, and the loop lags a frame) the PID output is scaled down to "
+        "this; above 1 the loop oscillates. 15 FPS with kp 5.1 is 0.34 (not scaled).", gt=0.0, le=2.0,
+    )
 
 
 @dataclass

@@ -118,7 +118,8 @@ class GimbalController:
 
     ``pitch_rate = -PID(elevation)`` (target below centre -> pitch down), ``yaw_rate = PID(azimuth)``;
     rates limited to ``limits.gimbal_max_rate_deg_s`` and set to 0 when they would push past an angle
-    limit; the angle setpoint is ``current + rate * dt`` clamped to the angle limits.
+    limit; the angle setpoint is ``current + rate * dt`` clamped to the angle limits. When frames come slowly
+    (``kp * dt > gimbal.max_gain_per_frame``) the rates are scaled down so the sampled loop stays damped.
     """
 
     def __init__(self, config: ControlConfig) -> None:
@@ -139,11 +140,14 @@ class GimbalController:
         """Rates and angle setpoints for the current gimbal angles (rad, relative to the body)."""
         g = self.config.gimbal
         pitch_rate = yaw_rate = 0.0
+        # kp x dt above max_gain_per_frame: scale the output down (slow frames; see GimbalConfig)
+        frame_gain = g.pid.kp * dt_s
+        gain_scale = min(1.0, g.max_gain_per_frame / frame_gain) if frame_gain > 0.0 else 1.0
         if g.pitch_enabled:
-            pitch_rate = self.pitch_pid.update(0.0, elevation_rad, dt_s, self.pitch_pid.output_limit * scale)
+            pitch_rate = gain_scale * self.pitch_pid.update(0.0, elevation_rad, dt_s, self.pitch_pid.output_limit * scale)
             pitch_rate = _stop_at_limit(pitch_rate, gimbal_pitch_rad, self.pitch_range_rad)
         if g.yaw_enabled:
-            yaw_rate = -self.yaw_pid.update(0.0, azimuth_rad, dt_s, self.yaw_pid.output_limit * scale)
+            yaw_rate = -gain_scale * self.yaw_pid.update(0.0, azimuth_rad, dt_s, self.yaw_pid.output_limit * scale)
             yaw_rate = _stop_at_limit(yaw_rate, gimbal_yaw_rad, self.yaw_range_rad)
         return GimbalOutput(
             pitch_rate, yaw_rate,
