@@ -17,7 +17,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from app.mavlink.geometry import quaternion_to_euler
-from app.mavlink.gimbal_attitude import GimbalAttitude, body_relative_angles, decode_attitude_status
+from app.mavlink.gimbal_attitude import GimbalAttitude, body_relative_angles, decode_attitude_status, horizon_angles
 from app.mavlink.modes import AutopilotKind, decode_heartbeat
 
 LANDED_STATE_NAMES = {0: "UNDEFINED", 1: "ON_GROUND", 2: "IN_AIR", 3: "TAKEOFF", 4: "LANDING"}
@@ -117,7 +117,17 @@ def update_telemetry(t: Telemetry, msg: Any, now_s: float | None = None) -> Tele
         return replace(t, sensors_health=msg.onboard_control_sensors_health,
                        battery_remaining_pct=msg.battery_remaining, sys_status_time_s=now)
     if kind == "GIMBAL_DEVICE_ATTITUDE_STATUS":
-        att = decode_attitude_status(list(msg.q), int(msg.flags), t.yaw_rad)
+        if t.autopilot is AutopilotKind.ARDUPILOT:
+            # ArduPilot 4.7 mounts put body-frame angles in q (servo demands; Siyi its own angles) whatever the
+            # flags say: measured on SITL, where decoding them per the flags made the camera lean opposite to
+            # the vehicle. The body-frame angles are turned into the protocol's frame with the vehicle's attitude.
+            roll_b, pitch_b, yaw_b = quaternion_to_euler(list(msg.q))
+            if not all(math.isfinite(v) for v in (pitch_b, yaw_b)):
+                return None
+            ph, yh = horizon_angles(pitch_b, yaw_b, t.roll_rad or 0.0, t.pitch_rad or 0.0)
+            att = GimbalAttitude(0.0, ph, yh, "body")
+        else:
+            att = decode_attitude_status(list(msg.q), int(msg.flags), t.yaw_rad)
         if att is None:  # earth-frame yaw before the vehicle's yaw is known, or a NaN quaternion
             return None
         return _with_body_gimbal(replace(t, gimbal_roll_horizon_rad=att.roll_rad, gimbal_pitch_horizon_rad=att.pitch_rad,

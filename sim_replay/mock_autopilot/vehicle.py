@@ -691,10 +691,13 @@ class MockAutopilot:
         g = self.gimbal.state
         # The simulated gimbal is body-mounted (angles relative to the body). The protocol reports the attitude
         # with roll/pitch relative to the horizon and yaw relative to the heading (YAW_IN_VEHICLE_FRAME): the
-        # camera's attitude in the heading-aligned frame, i.e. body roll/pitch then the gimbal's yaw/pitch.
-        st = self.model.state
-        cam = ned_from_body(st.roll_rad, st.pitch_rad, 0.0) @ rot_z(g.yaw_rad) @ rot_y(g.pitch_rad)
-        q = rotation_to_quaternion(cam)
+        # camera's attitude in the heading-aligned frame, i.e. body roll/pitch then the gimbal's yaw/pitch (PX4).
+        if self.p.kind is AutopilotKind.ARDUPILOT:
+            # as ArduPilot 4.7's mounts do: the body-frame angles in q, whatever the flags say
+            q = euler_to_quaternion(0.0, g.pitch_rad, g.yaw_rad)
+        else:
+            st = self.model.state
+            q = rotation_to_quaternion(ned_from_body(st.roll_rad, st.pitch_rad, 0.0) @ rot_z(g.yaw_rad) @ rot_y(g.pitch_rad))
         flags = mav.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME | mav.GIMBAL_DEVICE_FLAGS_ROLL_LOCK | \
             mav.GIMBAL_DEVICE_FLAGS_PITCH_LOCK
         return self._encoder.gimbal_device_attitude_status_encode(

@@ -77,6 +77,20 @@ def test_gimbal_attitude_is_decoded_per_its_flags(flags, yaw_in_q) -> None:
     np.testing.assert_allclose(_axis(t), _expected_axis(CAM_PITCH, YAW + CAM_YAW_REL), atol=1e-6)
 
 
+def test_ardupilot_reports_body_frame_angles_whatever_its_flags_say() -> None:
+    # ArduPilot 4.7 (servo mount, copter-gimbal.parm) sends its servo demands, i.e. body-frame angles, with
+    # ROLL_LOCK | PITCH_LOCK | YAW_IN_VEHICLE_FRAME. Measured on SITL: read per the flags, the rendered camera
+    # leaned opposite to the vehicle and the follow loop diverged.
+    from app.mavlink.modes import AutopilotKind
+
+    flags = int(mav.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME | mav.GIMBAL_DEVICE_FLAGS_ROLL_LOCK
+                | mav.GIMBAL_DEVICE_FLAGS_PITCH_LOCK)
+    t = _attitude(Telemetry(autopilot=AutopilotKind.ARDUPILOT), 0.0, PITCH, YAW)
+    t = _gimbal(t, euler_to_quaternion(0.0, CAM_PITCH, CAM_YAW_REL), flags)
+    assert (t.gimbal_pitch_rad, t.gimbal_yaw_rad) == pytest.approx((CAM_PITCH, CAM_YAW_REL), abs=1e-6)
+    assert t.gimbal_pitch_horizon_rad == pytest.approx(CAM_PITCH + PITCH, abs=0.02)  # nose down: camera lower
+
+
 def test_earth_frame_yaw_waits_for_the_vehicle_heading() -> None:
     msg = _ENC.gimbal_device_attitude_status_encode(0, 0, 0, mav.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME,
                                                     list(euler_to_quaternion(0.0, -0.5, 1.0)), 0.0, 0.0, 0.0, 0,
