@@ -30,8 +30,11 @@ url="$(sed -n 's/.*url \([^ ]*\) .*/\1/p' "$OUT/sitl.txt" | head -1)"
 echo "$SETUP: $url"
 start=$(date +%s)
 set +e
-PYTHONPATH="${REPLAY_PYTHONPATH:-$ROOT}" OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}" timeout "${REPLAY_TIMEOUT_S:-600}" \
-    "$PY" -m app.cli replay --connect "$url" --no-video --quiet --out "$OUT" "$@" > "$OUT/replay.txt" 2>&1
+# run from OUT: `python -m` puts the current folder first on sys.path, ahead of PYTHONPATH
+OUT_ABS="$(cd "$OUT" && pwd)"
+(cd "$OUT_ABS" && PYTHONPATH="${REPLAY_PYTHONPATH:-$ROOT}" OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}" \
+    timeout "${REPLAY_TIMEOUT_S:-600}" "$PY" -m app.cli replay --connect "$url" --no-video --quiet --out "$OUT_ABS" "$@" \
+    > "$OUT_ABS/replay.txt" 2>&1)
 rc=$?
 set -e
 echo "replay exit $rc after $(( $(date +%s) - start )) s"
