@@ -323,6 +323,8 @@ def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement
              if options.video_path is not None else None)
     loop = FollowLoop(tracker, Follower(control), link=link, config=options.loop, recorder=recorder, video=video)
     desired = control.follow.desired_distance_m
+    if mock is None:
+        _warm_up(tracker, camera, _pose_from_link(link, placement, options.loop.fixed_camera_pitch_deg))
     t0_sim = mock.sim_time_s if mock is not None else 0.0
     t0_wall = time.monotonic()
     states: list[str] = []
@@ -396,6 +398,18 @@ def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement
                         final_state=states[-1] if states else "idle", states=states, distances_m=distances, vehicle_speeds_m_s=speeds,
                         target_in_frame=in_frame, setpoints_sent=loop.setpoints_sent, events=events,
                         record_path=options.record_path, video_path=options.video_path)
+
+
+def _warm_up(tracker: Tracker, camera: SyntheticCamera, pose: CameraPose) -> None:
+    """Real time only: one initialise + two track calls on the start view before the clock starts, so the
+    tracker's one-off set-up (graph compilation, caches: up to seconds here) does not stall the first frames of
+    a flight the autopilot flies in real time. The ground station's selection re-initialises it."""
+    rendered = camera.render(0.0, pose)
+    if rendered.target.box_xywh is None:
+        return
+    tracker.initialize(rendered.image, rendered.target.box_xywh)
+    for _ in range(2):
+        tracker.track(rendered.image)
 
 
 def _select_from_ground_station(loop: FollowLoop, frame: Frame, box: tuple[float, float, float, float]) -> None:
