@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import time
 from pathlib import Path
 
 import pytest
@@ -35,7 +36,12 @@ def _link(sitl: SitlProcess) -> AutopilotLink:
 
 def test_px4_takeoff_climbs_to_the_requested_height(px4_sitl: SitlProcess) -> None:
     # Before: the altitude went out as NaN (home not known yet), PX4 logged "Using default takeoff altitude:
-    # 2.5 m", climbed to 2.5 m and held (mode HOLD).
+    # 2.5 m", climbed to 2.5 m and held (mode HOLD). As in `replay --connect`, the link connects to a PX4 that is
+    # ready to arm, so arming succeeds at once, before the first HOME_POSITION of the 0.5 Hz stream.
+    deadline = time.monotonic() + 60.0
+    while "Ready for takeoff" not in px4_sitl.log_tail(500_000):
+        assert time.monotonic() < deadline, "PX4 not ready for takeoff within 60 s"
+        time.sleep(0.5)
     link = _link(px4_sitl)
     try:
         link.simulation.arm(retry_for_s=60.0)

@@ -17,7 +17,7 @@ case "$SETUP" in
     px4-sih)          args=(px4 --instance 0) ;;
     *) echo "error: unknown setup $SETUP" >&2; exit 2 ;;
 esac
-PYTHONPATH="$ROOT" "$PY" -m sim_replay.sitl_process "${args[@]}" > "$OUT/sitl.txt" 2>&1 &
+PYTHONPATH="$ROOT" "$PY" -m sim_replay.sitl_process "${args[@]}" --workdir "$OUT/sitl" > "$OUT/sitl.txt" 2>&1 &
 sitl_pid=$!
 trap 'kill "$sitl_pid" 2>/dev/null || true; wait "$sitl_pid" 2>/dev/null || true' EXIT
 for _ in $(seq 120); do
