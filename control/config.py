@@ -54,6 +54,11 @@ class FilterConfig:
     rotation_compensation: bool = param(
         True, "-", "Shift the predicted box by the camera's own rotation (vehicle yaw, gimbal pitch/yaw) between frames."
     )
+    prediction_margin_frac: float = param(
+        0.25, "-", "Bound of the prediction (coasting): the box centre stays within the image plus this fraction of "
+        "its width/height on each side (its rate is zeroed at the bound), the box size within twice the image.",
+        ge=0.0, le=5.0,
+    )
 
 
 @dataclass
@@ -117,6 +122,11 @@ class GimbalConfig(_AngularLoopRadians):
     )
     deadband_deg: float = param(0.3, "deg", "Angular errors smaller than this are treated as zero.", ge=0.0, le=20.0)
     max_accel_deg_s2: float = param(480.0, "deg/s^2", "Slew limit of the gimbal rate command.", gt=0.0, le=3600.0)
+    max_gain_per_frame: float = param(
+        0.6, "-", "Largest loop gain per frame, kp x frame interval: at slow frame rates (a rate command acts for a "
+        "whole interval before the next measurement, and the loop lags a frame) the PID output is scaled down to "
+        "this; above 1 the loop oscillates. 15 FPS with kp 5.1 is 0.34 (not scaled).", gt=0.0, le=2.0,
+    )
 
 
 @dataclass

@@ -1,8 +1,13 @@
 """Gimbal control: MAVLink gimbal protocol v2 with the legacy MAV_CMD_DO_MOUNT_CONTROL as fallback.
 
+Discovery (``protocol = "auto"``): v2 when the autopilot answers GIMBAL_MANAGER_INFORMATION, legacy when a
+mount reports MOUNT_STATUS (or a gimbal device its attitude), else ``none``: a fixed camera.
+
 Angles are radians relative to the vehicle body (pitch negative = down, yaw positive = right); rates are
 rad/s. v2: the link takes control with MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE and streams
-GIMBAL_MANAGER_SET_PITCHYAW (angles or rates, NaN for the unused pair). Legacy mounts take angles only
+GIMBAL_MANAGER_SET_PITCHYAW (angles or rates, NaN for the unused pair); angles go on the wire in the
+protocol's frame (pitch relative to the horizon, yaw relative to the heading), converted with the vehicle's
+reported roll and pitch. Legacy mounts take angles only
 (in degrees on the wire), so rates are integrated into angle targets.
 """
 from __future__ import annotations
@@ -15,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 from app.mavlink._pymavlink import mav
 from app.mavlink.config import GimbalConfig
 from app.mavlink.errors import LinkError
+from app.mavlink.gimbal_attitude import horizon_angles
 
 if TYPE_CHECKING:  # pragma: no cover
     from app.mavlink.link import AutopilotLink
@@ -58,10 +64,30 @@ class GimbalControl:
         elif self.cfg.protocol == "v2":
             raise LinkError("gimbal.protocol is v2 but the autopilot did not answer GIMBAL_MANAGER_INFORMATION "
                             f"within {self.cfg.discovery_timeout_s} s")
-        else:
+        elif self.cfg.protocol == "legacy" or self._mount_reports():
             self.protocol = "legacy"
+        else:
+            # No gimbal manager and no mount telemetry: a fixed camera (e.g. ArduPilot without MNTn_TYPE,
+            # PX4 SIH). The follow logic then uses its fixed-camera model; nothing is sent to a gimbal.
+            self.protocol = "none"
+            log.warning("gimbal: none found (no GIMBAL_MANAGER_INFORMATION, no MOUNT_STATUS or "
+                        "GIMBAL_DEVICE_ATTITUDE_STATUS within %.1f s): flying with a fixed camera",
+                        self.cfg.discovery_timeout_s)
         log.info("gimbal: using %s protocol", self.protocol)
         return self.protocol
+
+    def _mount_reports(self) -> bool:
+        """True if a mount reports its attitude (MOUNT_STATUS or GIMBAL_DEVICE_ATTITUDE_STATUS seen, or
+        MOUNT_STATUS answered when requested)."""
+        if self._link.telemetry.gimbal_time_s is not None:
+            return True
+        msg = self._link.request_message("MOUNT_STATUS", timeout_s=self.cfg.discovery_timeout_s)
+        return msg is not None or self._link.telemetry.gimbal_time_s is not None
+
+    @property
+    def present(self) -> bool:
+        """True when a gimbal was found (protocol ``v2`` or ``legacy``); False for a fixed camera."""
+        return self.protocol in ("v2", "legacy")
 
     def take_control(self) -> None:
         """v2: become primary controller of the gimbal (MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE, -2 = myself)."""
@@ -88,9 +114,12 @@ class GimbalControl:
         pitch = _clamp(pitch_rad, *self.pitch_limits_rad)
         yaw = _clamp(yaw_rad, *self.yaw_limits_rad)
         if self.protocol == "v2":
+            # The protocol's angles: pitch relative to the horizon, yaw relative to the heading (no YAW_LOCK).
+            t = self._link.telemetry
+            wire_pitch, wire_yaw = horizon_angles(pitch, yaw, t.roll_rad or 0.0, t.pitch_rad or 0.0)
             self._link.send_message(self._link.encoder.gimbal_manager_set_pitchyaw_encode(
                 self._link.cfg.target_system, self._link.cfg.target_component, 0, self.cfg.gimbal_device_id,
-                pitch, yaw, _NAN, _NAN))
+                wire_pitch, wire_yaw, _NAN, _NAN))
         else:
             self._mount_control(pitch, yaw)
         return pitch, yaw

@@ -17,8 +17,10 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 from app.mavlink._pymavlink import mav
-from app.mavlink.geometry import body_to_ned_xy, euler_to_quaternion, wrap_pi
+from app.mavlink.gimbal_attitude import GimbalAttitude, body_relative_angles
+from app.mavlink.geometry import body_to_ned_xy, euler_to_quaternion, rotation_to_quaternion, wrap_pi
 from app.mavlink.modes import PX4_MAIN_AUTO, AutopilotKind
+from control.camera_model import ned_from_body, rot_y, rot_z
 from sim_replay.mock_autopilot.config import MockConfig
 from sim_replay.mock_autopilot.dynamics import GimbalModel, MultirotorModel, VehicleState
 from sim_replay.mock_autopilot.personality import (EXTERNAL, LAND, PX4_OBL_ACTIONS, TAKEOFF, decode_param,
@@ -496,6 +498,11 @@ class MockAutopilot:
             cur_p, cur_y = self.gimbal.state.pitch_rad, self.gimbal.state.yaw_rad
             if math.isfinite(yaw) and flags & mav.GIMBAL_MANAGER_FLAGS_YAW_LOCK:
                 yaw = wrap_pi(yaw - self.model.state.yaw_rad)
+            st = self.model.state
+            if math.isfinite(pitch) and math.isfinite(yaw):
+                # protocol angles (pitch from the horizon, yaw from the heading) -> this body-mounted gimbal's
+                # angles at the vehicle's current attitude
+                pitch, yaw = body_relative_angles(GimbalAttitude(0.0, pitch, yaw, "vehicle"), st.roll_rad, st.pitch_rad)
             self.gimbal.set_angles(pitch if math.isfinite(pitch) else cur_p, yaw if math.isfinite(yaw) else cur_y)
         elif math.isfinite(pitch_rate) or math.isfinite(yaw_rate):
             self.gimbal.set_rates(pitch_rate if math.isfinite(pitch_rate) else 0.0,
@@ -730,7 +737,15 @@ class MockAutopilot:
         if self.cfg.gimbal.protocol != "v2":
             return None
         g = self.gimbal.state
-        q = euler_to_quaternion(0.0, g.pitch_rad, g.yaw_rad)
+        # The simulated gimbal is body-mounted (angles relative to the body). The protocol reports the attitude
+        # with roll/pitch relative to the horizon and yaw relative to the heading (YAW_IN_VEHICLE_FRAME): the
+        # camera's attitude in the heading-aligned frame, i.e. body roll/pitch then the gimbal's yaw/pitch (PX4).
+        if self.p.kind is AutopilotKind.ARDUPILOT:
+            # as ArduPilot 4.7's mounts do: the body-frame angles in q, whatever the flags say
+            q = euler_to_quaternion(0.0, g.pitch_rad, g.yaw_rad)
+        else:
+            st = self.model.state
+            q = rotation_to_quaternion(ned_from_body(st.roll_rad, st.pitch_rad, 0.0) @ rot_z(g.yaw_rad) @ rot_y(g.pitch_rad))
         flags = mav.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME | mav.GIMBAL_DEVICE_FLAGS_ROLL_LOCK | \
             mav.GIMBAL_DEVICE_FLAGS_PITCH_LOCK
         return self._encoder.gimbal_device_attitude_status_encode(
