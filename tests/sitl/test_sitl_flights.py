@@ -5,7 +5,6 @@ and kills it afterwards; all skip when the SITL binaries are not configured (``A
 """
 from __future__ import annotations
 
-import argparse
 import math
 import time
 from pathlib import Path
@@ -13,7 +12,8 @@ from pathlib import Path
 import pytest
 
 from app.commands.control_options import simulation_base_config
-from app.commands.tracker_options import make_tracker
+from tracker.factory import build_tracker
+from tracker.spec import choose_tracker
 from app.flight_record import read_record
 from app.mavlink.link import AutopilotLink
 from sim_replay.closed_loop import FlightOptions, control_for_scenario, fly, replay_link_config, take_off
@@ -68,8 +68,8 @@ def test_ardupilot_without_gimbal_sets_up_with_a_fixed_camera(ardupilot_sitl: Si
 
 def _tracker():
     """The tracker ``sglafollow replay`` flies by default (SGLATrack with the project's weights)."""
-    tracker, name, _ = make_tracker(argparse.Namespace(tracker=None, checkpoint=None, backend="auto", threads=None))
-    return tracker, name
+    spec = choose_tracker(None, None, None)
+    return build_tracker(spec), spec.name
 
 
 def fly_default_scenario(sitl: SitlProcess, out: Path, duration_s: float | None = None) -> dict[str, object]:
