@@ -28,6 +28,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "app.commands.benchmark",
     "app.commands.report",
     "app.commands.tune",
+    "app.commands.fly_matrix",
 )
 
 

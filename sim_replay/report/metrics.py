@@ -17,6 +17,7 @@ from app.errors import UserError
 from app.flight_record import FlightRecord, json_safe
 from control.state_machine import FollowState
 from sim_replay.report.episodes import Episodes, Reacquisitions, episodes, reacquisitions, time_in_state_s
+from sim_replay.report.follow_quality import FollowQuality, follow_quality
 from sim_replay.report.series import FlightSeries, flight_series
 from sim_replay.report.smoothness import Smoothness, smoothness
 from sim_replay.report.stats import finite, percentile_or_none
@@ -77,6 +78,7 @@ class FlightMetrics:
     smoothness: Smoothness
     latency: dict[str, StageLatency]
     unavailable: dict[str, str]
+    follow_quality: Optional[FollowQuality] = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready nested dict (NaN/inf become None)."""
@@ -150,6 +152,7 @@ def compute_metrics(record: FlightRecord, series: Optional[FlightSeries] = None)
         smoothness=smooth,
         latency=stage_latency(series),
         unavailable=unavailable,
+        follow_quality=keep("follow_quality", follow_quality(series)),
     )
 
 

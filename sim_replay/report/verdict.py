@@ -158,6 +158,72 @@ FLIGHT_GOALS: tuple[Goal, ...] = (
 )
 
 
+def _jerk_steady(m: FlightMetrics) -> Measurement:
+    q = m.follow_quality
+    if q is None:
+        return _not_measured(m, "follow_quality")
+    if q.velocity_jerk_rms_steady_m_s3 is None:
+        return Measurement(None, "not measured", "no frame of steady following (steady target, settled)")
+    v = q.velocity_jerk_rms_steady_m_s3
+    return Measurement(v, f"{v:.2f} m/s^3", f"over {q.steady_frames} frames of steady following")
+
+
+def _gimbal_noise(m: FlightMetrics) -> Measurement:
+    q = m.follow_quality
+    if q is None:
+        return _not_measured(m, "follow_quality")
+    if q.gimbal_rate_noise_rms_deg_s is None:
+        return Measurement(None, "not measured", "no frame of steady following (steady target, settled)")
+    v = q.gimbal_rate_noise_rms_deg_s
+    return Measurement(v, f"{v:.2f} deg/s", f"over {q.steady_frames} frames of steady following")
+
+
+def _reacquired(m: FlightMetrics) -> Measurement:
+    q = m.follow_quality
+    if q is None:
+        return _not_measured(m, "follow_quality")
+    if q.occlusions == 0:
+        return Measurement(None, "no occlusion", "the target was never occluded after tracking started")
+    value = 100.0 if q.occlusions_reacquired == q.occlusions else 0.0
+    return Measurement(value, "yes" if value else "no",
+                       f"{q.occlusions_reacquired} of {q.occlusions} occlusions re-acquired")
+
+
+def _engage_transient(m: FlightMetrics) -> Measurement:
+    q = m.follow_quality
+    if q is None:
+        return _not_measured(m, "follow_quality")
+    if q.engagements == 0:
+        return Measurement(None, "not measured", "follow never engaged")
+    return Measurement(float(q.engage_against_frames), str(q.engage_against_frames),
+                       f"{q.engagements} engagement{'' if q.engagements == 1 else 's'}; largest opposing forward "
+                       f"setpoint {q.engage_worst_against_m_s:.2f} m/s")
+
+
+#: Follow-quality goals of issue 16 beyond :data:`FLIGHT_GOALS` (their metrics need ground truth; definitions
+#: in :mod:`sim_replay.report.follow_quality`). ``reacquired`` measures 100 (all occlusions of the flight
+#: re-acquired) or 0 per flight; over several seeds the mean is the share of seeds that re-acquired.
+FOLLOW_QUALITY_GOALS: tuple[Goal, ...] = (
+    Goal("velocity_jerk_steady", "Velocity jerk (steady)", "m/s^3 RMS", "<=", 5.0,
+         "RMS jerk of the commanded velocity while following a steady target", _jerk_steady),
+    Goal("gimbal_rate_noise", "Gimbal-rate noise", "deg/s RMS", "<=", 2.0,
+         "RMS of the commanded gimbal rates minus their 1 s moving mean while following a steady target",
+         _gimbal_noise),
+    Goal("reacquired", "Re-acquired after occlusion", "% of seeds", ">=", 90.0,
+         "following again within 3 s after every occlusion of the flight", _reacquired),
+    Goal("engage_transient", "Engagement transient", "setpoints against the needed motion", "<=", 0.0,
+         "frames in the 3 s after engagement commanding a forward speed against the needed closing speed",
+         _engage_transient),
+)
+
+#: The columns of the follow-quality matrix (``sglafollow fly-matrix``), in order: the flight goals that
+#: concern following, then :data:`FOLLOW_QUALITY_GOALS`.
+MATRIX_GOALS: tuple[Goal, ...] = (
+    *(g for g in FLIGHT_GOALS if g.key in ("target_in_frame", "centring", "distance")),
+    *FOLLOW_QUALITY_GOALS,
+)
+
+
 def check_goal(goal: Goal, metrics: FlightMetrics) -> GoalCheck:
     """Measure ``goal`` on ``metrics`` and mark it."""
     measured = goal.measure(metrics)
