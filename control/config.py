@@ -94,6 +94,18 @@ class YawConfig(_AngularLoopRadians):
     )
     deadband_deg: float = param(0.5, "deg", "Bearing errors smaller than this are treated as zero.", ge=0.0, le=20.0)
     max_accel_deg_s2: float = param(360.0, "deg/s^2", "Slew limit of the yaw-rate command.", gt=0.0, le=3600.0)
+    max_jerk_deg_s3: float = param(
+        0.0, "deg/s^3", "Jerk limit of the yaw-rate command: its rate of change (bounded by max_accel_deg_s2) "
+        "changes by at most this per second (0 = off: slew limit only).", ge=0.0, le=36000.0,
+    )
+    target_motion_feedforward: float = param(
+        0.0, "-", "Share of the line-of-sight rate caused by the target's estimated ground motion (relative to "
+        "the vehicle) added to the yaw-rate command (0 = off, 1 = full).", ge=0.0, le=2.0,
+    )
+
+    @property
+    def max_jerk_rad_s3(self) -> float:
+        return math.radians(self.max_jerk_deg_s3)
 
 
 @dataclass
@@ -117,6 +129,11 @@ class GimbalConfig(_AngularLoopRadians):
     )
     deadband_deg: float = param(0.3, "deg", "Angular errors smaller than this are treated as zero.", ge=0.0, le=20.0)
     max_accel_deg_s2: float = param(480.0, "deg/s^2", "Slew limit of the gimbal rate command.", gt=0.0, le=3600.0)
+    measurement_filter_tau_s: float = param(
+        0.0, "s", "Time constant of the gimbal's measurement filter: the target's line-of-sight angles (camera "
+        "attitude + angle in the image) are smoothed by a critically damped second-order filter that follows a "
+        "constant angular rate without lag (0 = off: the raw filtered-box angles).", ge=0.0, le=5.0,
+    )
 
 
 @dataclass
@@ -144,6 +161,18 @@ class FollowConfig:
     )
     deadband_m: float = param(0.3, "m", "Distance/offset errors smaller than this are treated as zero.", ge=0.0, le=10.0)
     max_accel_m_s2: float = param(2.1, "m/s^2", "Slew limit of the forward/lateral speed command.", gt=0.0, le=20.0)
+    max_jerk_m_s3: float = param(
+        0.0, "m/s^3", "Jerk limit of the forward/lateral speed command: its acceleration (bounded by "
+        "max_accel_m_s2) changes by at most this per second (0 = off: slew limit only).", ge=0.0, le=500.0,
+    )
+    target_velocity_feedforward: float = param(
+        0.0, "-", "Share of the target's estimated ground velocity (along the vehicle's forward and, with "
+        "lateral_enabled, right axis) added to the speed command (0 = off, 1 = full).", ge=0.0, le=2.0,
+    )
+    target_velocity_tau_s: float = param(
+        0.5, "s", "Time constant of the low-pass on the estimated target and vehicle ground velocities used by "
+        "the feed-forward terms.", gt=0.0, le=10.0,
+    )
     min_ground_ray_deg: float = param(
         3.0, "deg", "ground_plane: the camera ray must point at least this far below the horizon.", gt=0.0, lt=90.0
     )
@@ -222,6 +251,11 @@ class StateMachineConfig:
     soft_start_s: float = param(
         1.0, "s", "After follow engages, every command limit ramps linearly from 0 to full over this time.", ge=0.0,
         le=60.0,
+    )
+    engage_blend_s: float = param(
+        0.0, "s", "Direction-correct engagement: over this time after follow engages the horizontal, vertical and "
+        "yaw commands blend linearly from the vehicle's own motion (from its telemetry) into the controllers' "
+        "(instead of starting from zero); 0 = off.", ge=0.0, le=60.0,
     )
     max_step_gap_s: float = param(
         0.5, "s", "A gap between two control steps longer than this restarts the controllers with a soft start.",

@@ -96,11 +96,15 @@ class YawRateController:
     def reset(self) -> None:
         self.pid.reset()
 
-    def update(self, bearing_body_rad: float, dt_s: float, scale: float = 1.0) -> float:
-        """Yaw rate (rad/s, positive right) for a target ``bearing_body_rad`` right of the nose."""
+    def update(self, bearing_body_rad: float, dt_s: float, scale: float = 1.0,
+               feedforward_rad_s: float = 0.0) -> float:
+        """Yaw rate (rad/s, positive right) for a target ``bearing_body_rad`` right of the nose, plus
+        ``feedforward_rad_s`` (the line-of-sight rate share of ``yaw.target_motion_feedforward``); the sum is
+        limited to the loop's limit times ``scale``."""
         if not self.enabled:
             return 0.0
-        return -self.pid.update(0.0, bearing_body_rad, dt_s, self.pid.output_limit * scale)
+        limit = self.pid.output_limit * scale
+        return clamp(-self.pid.update(0.0, bearing_body_rad, dt_s, limit) + feedforward_rad_s, -limit, limit)
 
 
 @dataclass(frozen=True)
@@ -178,18 +182,23 @@ class SpeedController:
         self.forward_pid.reset()
         self.lateral_pid.reset()
 
-    def update(self, geometry: TargetGeometry, dt_s: float, scale: float = 1.0) -> tuple[float, float]:
-        """``(vx_body_m_s, vy_body_m_s)``; ``(0, 0)`` when the distance is unknown."""
+    def update(self, geometry: TargetGeometry, dt_s: float, scale: float = 1.0,
+               feedforward_m_s: tuple[float, float] = (0.0, 0.0),
+               desired_distance_m: float | None = None) -> tuple[float, float]:
+        """``(vx_body_m_s, vy_body_m_s)``; ``(0, 0)`` when the distance is unknown. ``feedforward_m_s``
+        ``(forward, right)`` (m/s) is added to the PID outputs (the right part only with lateral_enabled);
+        ``desired_distance_m`` overrides the follow distance for this step (the soft engagement's ramp)."""
         if geometry.distance_m is None or geometry.right_m is None:
             self.reset()
             return 0.0, 0.0
-        desired = self.config.follow.desired_distance_m
+        desired = self.config.follow.desired_distance_m if desired_distance_m is None else desired_distance_m
         limit = self.forward_pid.output_limit * scale
         vx = -self.forward_pid.update(desired, geometry.distance_m, dt_s, limit)
         vx *= max(0.0, math.cos(geometry.bearing_body_rad))
+        vx += feedforward_m_s[0]
         vy = 0.0
         if self.config.follow.lateral_enabled:
-            vy = -self.lateral_pid.update(0.0, geometry.right_m, dt_s, limit)
+            vy = -self.lateral_pid.update(0.0, geometry.right_m, dt_s, limit) + feedforward_m_s[1]
         speed = math.hypot(vx, vy)
         if speed > limit:  # the norm, not each component, is bounded by follow.max_speed_m_s
             vx, vy = vx * limit / speed, vy * limit / speed

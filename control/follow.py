@@ -31,8 +31,10 @@ from control.controllers import (
     YawRateController,
 )
 from control.limits import SafetyLimits
+from control.motion_estimates import TargetMotion, TargetMotionEstimate, VehicleMotion
 from control.search import YawSearch
-from control.soft_start import SoftStart
+from control.setpoint_shaping import JerkLimiter, LineOfSightFilter
+from control.soft_start import EngageBlend, SoftStart
 from control.state_machine import ACTIVE_STATES, FollowState, FollowStateMachine, Transition
 from control.telemetry import VehicleTelemetry
 
@@ -66,6 +68,11 @@ class FollowStep:
     limit_notes: tuple[str, ...] = ()
 
 
+#: During the engagement blend, a target moving faster than this (m/s) along the vehicle's forward or right axis
+#: forbids a speed command against its motion on that axis.
+ENGAGE_DIRECTION_MIN_M_S = 0.2
+
+
 class Follower:
     """Box filter + state machine + controllers + limits behind one :meth:`step`."""
 
@@ -83,6 +90,19 @@ class Follower:
         self.height = HeightController(cfg)
         self.limits = SafetyLimits(cfg.limits)
         self.soft_start = SoftStart(cfg.state_machine.soft_start_s)
+        self.engage_blend = EngageBlend(cfg.state_machine.engage_blend_s)
+        self.vehicle_motion = VehicleMotion(cfg.follow.target_velocity_tau_s)
+        self.target_motion = TargetMotion(cfg.follow.target_velocity_tau_s)
+        f, y = cfg.follow, cfg.yaw
+        #: Jerk limiters of (vx, vy) and of the yaw rate; None when the jerk limit is 0 (off).
+        self.speed_shapers = ((JerkLimiter(f.max_accel_m_s2, f.max_jerk_m_s3), JerkLimiter(f.max_accel_m_s2, f.max_jerk_m_s3))
+                              if f.max_jerk_m_s3 > 0.0 else None)
+        self.yaw_shaper = JerkLimiter(y.max_accel_rad_s2, y.max_jerk_rad_s3) if y.max_jerk_deg_s3 > 0.0 else None
+        tau = cfg.gimbal.measurement_filter_tau_s
+        #: Line-of-sight filters (elevation, azimuth) of the gimbal loop; None when off.
+        self.gimbal_filters = (LineOfSightFilter(tau), LineOfSightFilter(tau)) if tau > 0.0 else None
+        self._engage_distance_m: float | None = None
+        self.last_target_motion: TargetMotionEstimate | None = None
         self.search = YawSearch(cfg.state_machine.search_max_angle_rad, cfg.state_machine.search_yaw_rate_rad_s,
                                 cfg.yaw.max_accel_rad_s2)
         self._last_t_s: float | None = None
@@ -167,6 +187,7 @@ class Follower:
             return self._result(t_s, FollowCommand.no_command(reason), transitions)
         if bad:
             return self._result(t_s, self._hold("invalid telemetry: " + ", ".join(bad), None), transitions)
+        self.vehicle_motion.update(t_s, telemetry)
 
         try:
             cam = self._intrinsics(image_size, intrinsics)
@@ -184,10 +205,13 @@ class Follower:
 
         gap = dt > self.config.state_machine.max_step_gap_s
         if gap and self.state in (FollowState.FOLLOWING, FollowState.COASTING):
-            self._engage_controllers(t_s)
+            self._engage_controllers(t_s, telemetry)
 
         command, geometry = self._command_for_state(t_s, dt if not gap else 0.0, telemetry, cam)
-        scale = 1.0 if self.state is FollowState.LOST else self.soft_start.scale(t_s)
+        if self.state is FollowState.LOST or (self.engage_blend.enabled and command.mode is CommandMode.FOLLOW):
+            scale = 1.0  # the engagement blend replaces the limit ramp of the soft start
+        else:
+            scale = self.soft_start.scale(t_s)
         command, notes = self.limits.apply(command, telemetry, scale if command.valid else 1.0)
         if gap:
             notes.append(f"step gap {dt:.2f} s > {self.config.state_machine.max_step_gap_s:g} s: soft restart")
@@ -252,7 +276,7 @@ class Follower:
         to = transition.to_state
         if to is FollowState.FOLLOWING and before is FollowState.ACQUIRING:
             self.distance.engage(self.filter.box_xywh)
-            self._engage_controllers(t_s)
+            self._engage_controllers(t_s, telemetry)
         elif to is FollowState.LOST:
             self.filter.reset()
             if self.config.state_machine.search_enabled:
@@ -260,10 +284,23 @@ class Follower:
         elif to is FollowState.ACQUIRING:
             self.search.cancel()
 
-    def _engage_controllers(self, t_s: float) -> None:
+    def _engage_controllers(self, t_s: float, telemetry: VehicleTelemetry) -> None:
         for controller in (self.yaw, self.gimbal, self.speed, self.height):
             controller.reset()
         self.soft_start.engage(t_s)
+        self.target_motion.reset()
+        for los in self.gimbal_filters or ():
+            los.reset()
+        forward, right = self.vehicle_motion.body_velocity_m_s(telemetry.yaw_rad)
+        yaw_rate = self.vehicle_motion.yaw_rate_rad_s
+        start = (forward, right, 0.0, yaw_rate) if self.engage_blend.enabled else (0.0, 0.0, 0.0, 0.0)
+        self.engage_blend.engage(t_s, start)
+        self._engage_distance_m = None
+        if self.speed_shapers is not None:
+            self.speed_shapers[0].reset(start[0])
+            self.speed_shapers[1].reset(start[1])
+        if self.yaw_shaper is not None:
+            self.yaw_shaper.reset(start[3])
 
     def _command_for_state(self, t_s: float, dt: float, telemetry: VehicleTelemetry,
                            cam: CameraIntrinsics) -> tuple[FollowCommand, TargetGeometry | None]:
@@ -284,11 +321,33 @@ class Follower:
         box = self.filter.box_xywh
         geometry = self.distance.estimate(box, cam, telemetry)
         self._last_bearing_rad = geometry.bearing_body_rad
-        yaw_rate = self.yaw.update(geometry.bearing_body_rad, dt, scale)
-        gimbal = self.gimbal.update(geometry.azimuth_rad, geometry.elevation_rad, telemetry.gimbal_pitch_rad,
-                                    telemetry.gimbal_yaw_rad, dt, scale)
-        vx, vy = self.speed.update(geometry, dt, scale)
+        motion = self.target_motion.update(t_s, geometry.forward_m, geometry.right_m, telemetry)
+        self.last_target_motion = motion
+        f = self.config.follow
+        ff_speed, ff_yaw = (0.0, 0.0), 0.0
+        if motion is not None:
+            k = f.target_velocity_feedforward * scale
+            ff_speed = (k * motion.velocity_body_m_s[0], k * motion.velocity_body_m_s[1])
+            ff_yaw = self.config.yaw.target_motion_feedforward * scale * motion.line_of_sight_rate_rad_s
+        weight = self.engage_blend.weight(t_s)
+        desired = None
+        if weight < 1.0 and geometry.distance_m is not None:
+            if self._engage_distance_m is None:
+                self._engage_distance_m = geometry.distance_m
+            # bumpless engagement: the follow distance moves from the engagement distance to the desired one
+            desired = self._engage_distance_m + weight * (f.desired_distance_m - self._engage_distance_m)
+        yaw_rate = self.yaw.update(geometry.bearing_body_rad, dt, scale, ff_yaw)
+        azimuth, elevation = self._gimbal_angles(geometry, telemetry, dt)
+        gimbal = self.gimbal.update(azimuth, elevation, telemetry.gimbal_pitch_rad,
+                                    telemetry.gimbal_yaw_rad, dt, scale * (weight if self.engage_blend.enabled else 1.0))
+        vx, vy = self.speed.update(geometry, dt, scale, ff_speed, desired)
         vz = self.height.update(telemetry.height_agl_m, dt, scale)
+        if weight < 1.0:
+            vx, vy, vz, yaw_rate = self._engage_shape(t_s, motion, (vx, vy, vz, yaw_rate))
+        if self.speed_shapers is not None:
+            vx, vy = self.speed_shapers[0].update(vx, dt), self.speed_shapers[1].update(vy, dt)
+        if self.yaw_shaper is not None:
+            yaw_rate = self.yaw_shaper.update(yaw_rate, dt)
         if geometry.note:
             reason += f" ({geometry.note}; no forward speed)"
         gimbal_mode = self.config.gimbal.mode if (self.config.gimbal.pitch_enabled or self.config.gimbal.yaw_enabled) else "none"
@@ -296,6 +355,34 @@ class Follower:
             CommandMode.FOLLOW, vx, vy, vz, yaw_rate, gimbal_mode,
             gimbal.pitch_rate_rad_s, gimbal.yaw_rate_rad_s, gimbal.pitch_rad, gimbal.yaw_rad, reason,
         ), geometry
+
+    def _gimbal_angles(self, geometry: TargetGeometry, telemetry: VehicleTelemetry, dt: float) -> tuple[float, float]:
+        """The target's ``(azimuth, elevation)`` in the image (rad) for the gimbal loop: as measured, or with
+        ``gimbal.measurement_filter_tau_s`` through the line-of-sight filters. The filters run on the
+        line-of-sight angles (camera attitude + angle in the image, so the camera's own motion, known from
+        telemetry, is not smoothed and adds no lag) and give back the angles relative to the current camera."""
+        if self.gimbal_filters is None:
+            return geometry.azimuth_rad, geometry.elevation_rad
+        camera_pitch = telemetry.pitch_rad + telemetry.gimbal_pitch_rad  # up positive
+        camera_yaw = telemetry.yaw_rad + telemetry.gimbal_yaw_rad
+        el_filter, az_filter = self.gimbal_filters
+        los_up = el_filter.update(camera_pitch - geometry.elevation_rad, dt)
+        los_right = az_filter.update(camera_yaw + geometry.azimuth_rad, dt)
+        return wrap_angle_rad(los_right - camera_yaw), camera_pitch - los_up
+
+    def _engage_shape(self, t_s: float, motion: TargetMotionEstimate | None,
+                      values: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+        """During the engagement blend: no forward/right command against the target's estimated motion (when
+        the target moves faster than :data:`ENGAGE_DIRECTION_MIN_M_S` along that axis), then the blend from the
+        vehicle's own motion (:class:`control.soft_start.EngageBlend`)."""
+        vx, vy, vz, yaw_rate = values
+        if self.engage_blend.enabled and motion is not None:
+            tf, tr = motion.velocity_body_m_s
+            if abs(tf) > ENGAGE_DIRECTION_MIN_M_S and vx * tf < 0.0:
+                vx = 0.0
+            if abs(tr) > ENGAGE_DIRECTION_MIN_M_S and vy * tr < 0.0:
+                vy = 0.0
+        return self.engage_blend.blend(t_s, (vx, vy, vz, yaw_rate))
 
     def _hold(self, reason: str, telemetry: VehicleTelemetry | None, yaw_rate_rad_s: float = 0.0) -> FollowCommand:
         gimbal = self.config.gimbal.pitch_enabled or self.config.gimbal.yaw_enabled

@@ -1,0 +1,125 @@
+"""Ground-motion estimates for the feed-forward terms and the soft engagement.
+
+:class:`VehicleMotion` estimates the vehicle's own horizontal velocity (NED, m/s) and yaw rate (rad/s) from
+consecutive telemetry positions and headings (the telemetry snapshot carries no velocity). A position that has
+not changed since the previous step (telemetry slower than the camera) is not a zero velocity: the difference is
+taken over the time since the position last changed (at most :data:`MAX_SAMPLE_GAP_S`).
+
+:class:`TargetMotion` estimates the target's ground velocity (NED, m/s) from the target's horizontal offset
+(from the filtered box and the camera geometry, :class:`control.controllers.TargetGeometry`, yaw-aligned
+body axes) and the vehicle's position: ``p_target = p_vehicle + R(yaw) (forward, right)``, differentiated and
+low-passed with time constant ``tau_s``; and the line-of-sight rate ``d/dt atan2(offset_e, offset_n)`` (rad/s)
+that the target's motion relative to the vehicle causes (what the yaw loop must turn at to keep the bearing).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from control.camera_model import wrap_angle_rad
+from control.telemetry import VehicleTelemetry
+
+#: Longest time (s) over which a position or heading difference is still a velocity.
+MAX_SAMPLE_GAP_S = 0.5
+
+
+def _blend(old: float, new: float, dt_s: float, tau_s: float) -> float:
+    """First-order low-pass step (time constant ``tau_s``)."""
+    return old + (new - old) * dt_s / (tau_s + dt_s)
+
+
+class VehicleMotion:
+    """Vehicle velocity north/east (m/s) and yaw rate (rad/s) from telemetry differences, low-passed."""
+
+    def __init__(self, tau_s: float) -> None:
+        self.tau_s = float(tau_s)
+        self.reset()
+
+    def reset(self) -> None:
+        self._sample: tuple[float, float, float, float] | None = None  # t, north, east, yaw
+        self.velocity_ne_m_s = (0.0, 0.0)
+        self.yaw_rate_rad_s = 0.0
+
+    def update(self, t_s: float, telemetry: VehicleTelemetry) -> None:
+        """Take the telemetry of step ``t_s`` (s)."""
+        n, e, yaw = telemetry.north_m, telemetry.east_m, telemetry.yaw_rad
+        if self._sample is None:
+            self._sample = (t_s, n, e, yaw)
+            return
+        t0, n0, e0, yaw0 = self._sample
+        dt = t_s - t0
+        if dt <= 0.0:
+            return
+        moved = (n, e, yaw) != (n0, e0, yaw0)
+        if not moved and dt < MAX_SAMPLE_GAP_S:
+            return  # the telemetry has not updated yet: keep the estimate
+        if dt > MAX_SAMPLE_GAP_S:
+            self.velocity_ne_m_s, self.yaw_rate_rad_s = (0.0, 0.0), 0.0
+            raw_n = raw_e = raw_yaw = 0.0
+            if moved:  # too long ago to differentiate: restart from this sample
+                self._sample = (t_s, n, e, yaw)
+                return
+        else:
+            raw_n, raw_e, raw_yaw = (n - n0) / dt, (e - e0) / dt, wrap_angle_rad(yaw - yaw0) / dt
+        vn, ve = self.velocity_ne_m_s
+        self.velocity_ne_m_s = (_blend(vn, raw_n, dt, self.tau_s), _blend(ve, raw_e, dt, self.tau_s))
+        self.yaw_rate_rad_s = _blend(self.yaw_rate_rad_s, raw_yaw, dt, self.tau_s)
+        self._sample = (t_s, n, e, yaw)
+
+    def body_velocity_m_s(self, yaw_rad: float) -> tuple[float, float]:
+        """The estimated velocity in the yaw-aligned body frame ``(forward, right)``, m/s."""
+        vn, ve = self.velocity_ne_m_s
+        c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+        return vn * c + ve * s, -vn * s + ve * c
+
+
+@dataclass(frozen=True)
+class TargetMotionEstimate:
+    """Target ground velocity ``(north, east)`` m/s, the same in yaw-aligned body axes ``(forward, right)`` m/s,
+    and the line-of-sight rate from the relative motion, rad/s (positive = the target moves to the right)."""
+
+    velocity_ne_m_s: tuple[float, float]
+    velocity_body_m_s: tuple[float, float]
+    line_of_sight_rate_rad_s: float
+
+
+class TargetMotion:
+    """Target ground velocity and line-of-sight rate from successive target offsets (see the module doc)."""
+
+    def __init__(self, tau_s: float) -> None:
+        self.tau_s = float(tau_s)
+        self.reset()
+
+    def reset(self) -> None:
+        self._last: tuple[float, float, float, float, float] | None = None  # t, target n/e, offset n/e
+        self._velocity_ne = (0.0, 0.0)
+        self._relative_ne = (0.0, 0.0)
+
+    def update(self, t_s: float, forward_m: float | None, right_m: float | None,
+               telemetry: VehicleTelemetry) -> TargetMotionEstimate | None:
+        """Take the target offset ``(forward_m, right_m)`` (yaw-aligned body axes, m) at ``t_s``; ``None``
+        offsets (no distance) reset the estimate and give ``None``."""
+        if forward_m is None or right_m is None or not (math.isfinite(forward_m) and math.isfinite(right_m)):
+            self.reset()
+            return None
+        c, s = math.cos(telemetry.yaw_rad), math.sin(telemetry.yaw_rad)
+        off_n, off_e = forward_m * c - right_m * s, forward_m * s + right_m * c
+        tn, te = telemetry.north_m + off_n, telemetry.east_m + off_e
+        if self._last is not None:
+            t0, tn0, te0, on0, oe0 = self._last
+            dt = t_s - t0
+            if dt > MAX_SAMPLE_GAP_S:
+                self.reset()
+            elif dt > 0.0:
+                vn, ve = self._velocity_ne
+                self._velocity_ne = (_blend(vn, (tn - tn0) / dt, dt, self.tau_s),
+                                     _blend(ve, (te - te0) / dt, dt, self.tau_s))
+                rn, re = self._relative_ne
+                self._relative_ne = (_blend(rn, (off_n - on0) / dt, dt, self.tau_s),
+                                     _blend(re, (off_e - oe0) / dt, dt, self.tau_s))
+        self._last = (t_s, tn, te, off_n, off_e)
+        vn, ve = self._velocity_ne
+        rn, re = self._relative_ne
+        d2 = off_n * off_n + off_e * off_e
+        los_rate = (off_n * re - off_e * rn) / d2 if d2 > 1e-6 else 0.0
+        return TargetMotionEstimate((vn, ve), (vn * c + ve * s, -vn * s + ve * c), los_rate)
