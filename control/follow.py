@@ -91,7 +91,7 @@ class Follower:
         self.limits = SafetyLimits(cfg.limits)
         self.soft_start = SoftStart(cfg.state_machine.soft_start_s)
         self.engage_blend = EngageBlend(cfg.state_machine.engage_blend_s)
-        self.vehicle_motion = VehicleMotion(cfg.follow.target_velocity_tau_s)
+        self.vehicle_motion = VehicleMotion()
         self.target_motion = TargetMotion(cfg.follow.target_velocity_tau_s)
         f, y = cfg.follow, cfg.yaw
         #: Jerk limiters of (vx, vy) and of the yaw rate; None when the jerk limit is 0 (off).

@@ -21,6 +21,8 @@ from control.telemetry import VehicleTelemetry
 
 #: Longest time (s) over which a position or heading difference is still a velocity.
 MAX_SAMPLE_GAP_S = 0.5
+#: Time constant (s) of the low-pass on the vehicle's own velocity (telemetry positions are clean: short).
+VEHICLE_VELOCITY_TAU_S = 0.15
 
 
 def _blend(old: float, new: float, dt_s: float, tau_s: float) -> float:
@@ -31,7 +33,7 @@ def _blend(old: float, new: float, dt_s: float, tau_s: float) -> float:
 class VehicleMotion:
     """Vehicle velocity north/east (m/s) and yaw rate (rad/s) from telemetry differences, low-passed."""
 
-    def __init__(self, tau_s: float) -> None:
+    def __init__(self, tau_s: float = VEHICLE_VELOCITY_TAU_S) -> None:
         self.tau_s = float(tau_s)
         self.reset()
 

@@ -41,8 +41,10 @@ class JerkLimiter:
         if dt_s <= 0.0:
             return self.value
         error = target - self.value
-        # The largest rate from which the jerk limit can still brake to zero exactly at the target.
-        brake = math.sqrt(2.0 * self.max_jerk * abs(error))
+        # The largest rate from which steps of max_jerk * dt can still brake to zero at the target: braking from
+        # rate r covers r (r + J dt) / (2 J), so r = (sqrt((J dt)^2 + 8 J |e|) - J dt) / 2.
+        jdt = self.max_jerk * dt_s
+        brake = (math.sqrt(jdt * jdt + 8.0 * self.max_jerk * abs(error)) - jdt) / 2.0
         wanted = math.copysign(min(self.max_rate, brake, abs(error) / dt_s), error)
         step = self.max_jerk * dt_s
         self.rate = min(self.max_rate, max(-self.max_rate, self.rate + max(-step, min(step, wanted - self.rate))))

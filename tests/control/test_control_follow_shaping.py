@@ -1,0 +1,142 @@
+"""Issue 16 behaviours of the follow logic: jerk-limited setpoints, the line-of-sight gimbal filter,
+target-velocity feed-forward and the direction-correct engagement. Each test compares the feature on and off
+in the same closed loop (``test_control_closed_loop``'s simulated vehicle), so it fails without the feature."""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from control.config import ControlConfig
+from control.motion_estimates import TargetMotion, VehicleMotion
+from control.setpoint_shaping import JerkLimiter, LineOfSightFilter
+from control.state_machine import FollowState
+from control.telemetry import VehicleTelemetry
+from test_control_closed_loop import World, run_loop, window
+
+
+def _second_difference(t: np.ndarray, v: np.ndarray) -> np.ndarray:
+    dt = np.diff(t)
+    rate = np.diff(v) / dt
+    return np.diff(rate) / ((dt[1:] + dt[:-1]) / 2.0)
+
+
+def test_jerk_limiter_bounds_acceleration_and_jerk_and_lands_on_the_target() -> None:
+    limiter = JerkLimiter(max_rate=2.0, max_jerk=4.0)
+    limiter.reset(0.0)
+    dt = 1.0 / 15.0
+    t = np.arange(0, 6.0, dt)
+    v = np.array([limiter.update(3.0, dt) for _ in t])
+    assert v[-1] == 3.0 and v.max() <= 3.0 + 1e-12  # reaches the step without overshoot
+    assert np.max(np.abs(np.diff(v) / dt)) <= 2.0 + 1e-9
+    assert np.max(np.abs(_second_difference(t, v))) <= 4.0 * 1.05  # the jerk limit (up to the landing step)
+
+
+def test_line_of_sight_filter_follows_a_constant_rate_without_lag_and_removes_noise() -> None:
+    rng = np.random.default_rng(0)
+    los = LineOfSightFilter(0.3)
+    dt = 1.0 / 15.0
+    t = np.arange(0, 10.0, dt)
+    truth = 0.2 * t  # rad, constant rate 0.2 rad/s
+    noisy = truth + rng.normal(0.0, 0.01, t.size)
+    out = np.array([los.update(z, dt) for z in noisy])
+    tail = t > 4.0
+    assert abs(np.mean(out[tail] - truth[tail])) < 0.002  # no steady lag behind the ramp
+    assert np.std(out[tail] - truth[tail]) < 0.6 * 0.01  # and less noise than the measurement
+
+
+def test_target_motion_estimates_ground_velocity_and_line_of_sight_rate() -> None:
+    est = TargetMotion(0.3)
+    vehicle = VehicleMotion(0.3)
+    dt = 1.0 / 15.0
+    result = None
+    for k in range(150):  # vehicle flies north at 2 m/s; the target stays 20 m ahead and moves right at 3 m/s
+        t = k * dt
+        tel = VehicleTelemetry(north_m=2.0 * t, east_m=0.0, yaw_rad=0.0)
+        vehicle.update(t, tel)
+        result = est.update(t, 20.0, 3.0 * t, tel)  # offset: forward 20 m, right 3 t m
+    assert result is not None
+    vn, ve = result.velocity_ne_m_s
+    assert abs(vn - 2.0) < 0.05 and abs(ve - 3.0) < 0.05  # the target moves with the vehicle and crosses
+    assert abs(vehicle.velocity_ne_m_s[0] - 2.0) < 0.05
+    right = 3.0 * 149 * dt
+    expected = 20.0 * 3.0 / (20.0 ** 2 + right ** 2)  # d/dt atan2(right, 20)
+    assert abs(result.line_of_sight_rate_rad_s - expected) < 0.1 * expected
+
+
+def _walking_config(**follow) -> ControlConfig:
+    cfg = ControlConfig()
+    cfg.follow = replace(cfg.follow, distance_source="ground_plane", **follow)
+    return cfg
+
+
+def _jerk_rms(trace, t_from: float) -> float:
+    t = np.array(trace.t)
+    vx = np.array([c.vx_body_m_s for c in trace.commands])
+    keep = t >= t_from
+    return float(np.sqrt(np.mean(_second_difference(t[keep], vx[keep]) ** 2)))
+
+
+def test_jerk_limit_makes_the_commanded_speed_smooth_in_closed_loop() -> None:
+    runs = {}
+    for jerk in (0.0, 3.0):
+        world = World(target_n=10.0, target_vn=2.0, gimbal_pitch=math.radians(-30))
+        runs[jerk] = run_loop(world, _walking_config(max_jerk_m_s3=jerk), 25.0, seed=4, noise_px=2.0)
+    assert _jerk_rms(runs[3.0], 3.0) < 0.5 * _jerk_rms(runs[0.0], 3.0)
+    assert _jerk_rms(runs[3.0], 3.0) < 3.0
+    for jerk, trace in runs.items():  # and the distance is still held
+        err = np.abs(np.array(trace.distance) - 10.0)
+        assert np.mean(window(trace, err, 15.0)) < 1.5, (jerk, np.mean(window(trace, err, 15.0)))
+
+
+def test_target_velocity_feedforward_reduces_the_lag_behind_an_accelerating_target() -> None:
+    errors = {}
+    for gain in (0.0, 1.0):
+        world = World(target_n=10.0, target_vn=3.0, gimbal_pitch=math.radians(-30))
+        trace = run_loop(world, _walking_config(target_velocity_feedforward=gain), 20.0, seed=5)
+        err = np.array(trace.distance) - 10.0
+        errors[gain] = float(np.mean(np.abs(window(trace, err, 2.0))))
+    assert errors[1.0] < 0.6 * errors[0.0], errors
+
+
+def test_gimbal_measurement_filter_quiets_the_rate_without_costing_centring() -> None:
+    noise, centring = {}, {}
+    for tau in (0.0, 0.4):
+        cfg = ControlConfig()
+        cfg.gimbal = replace(cfg.gimbal, measurement_filter_tau_s=tau)
+        world = World(target_n=12.0, gimbal_pitch=math.radians(-30))  # standing target
+        trace = run_loop(world, cfg, 16.0, seed=6, noise_px=2.5, drop_prob=0.0)
+        rate = np.array([c.gimbal_pitch_rate_rad_s for c in trace.commands])
+        t = np.array(trace.t)
+        noise[tau] = float(np.degrees(np.sqrt(np.mean(rate[t > 6.0] ** 2))))
+        centring[tau] = float(np.degrees(np.mean(np.abs(window(trace, trace.elevation, 6.0)))))
+    assert noise[0.4] < 0.5 * noise[0.0], noise
+    assert centring[0.4] <= centring[0.0] + 0.3, centring
+
+
+def _engagement(blend_s: float, vehicle_speed: float, target_n: float, target_speed: float):
+    cfg = _walking_config(desired_distance_m=10.0)
+    cfg.state_machine = replace(cfg.state_machine, engage_blend_s=blend_s)
+    world = World(target_n=target_n, target_vn=target_speed, vx=vehicle_speed, gimbal_pitch=math.radians(-30))
+    trace = run_loop(world, cfg, 4.0, seed=7, drop_prob=0.0)
+    return [(t, c) for t, c, s in zip(trace.t, trace.commands, trace.states) if s is FollowState.FOLLOWING]
+
+
+def test_engagement_continues_the_vehicles_motion_instead_of_braking() -> None:
+    # the vehicle flies at 3 m/s behind a target driving at 3 m/s at the follow distance (the hold while
+    # acquiring slows it to about 1.5 m/s by the time follow engages)
+    off = _engagement(0.0, 3.0, 10.0, 3.0)
+    on = _engagement(1.5, 3.0, 10.0, 3.0)
+    assert off[0][1].vx_body_m_s < 0.1  # the soft start's limit ramp starts from zero: a brake
+    assert min(c.vx_body_m_s for _, c in off[:10]) < 0.0
+    assert on[0][1].vx_body_m_s > 1.2  # the blend continues the current motion
+    assert min(c.vx_body_m_s for _, c in on[:15]) > 0.5 * on[0][1].vx_body_m_s
+
+
+def test_engagement_never_commands_against_the_targets_motion() -> None:
+    # engaged too close (8 m of 10) to a target driving away at 2.5 m/s: the distance loop alone backs off
+    off = _engagement(0.0, 0.0, 8.0, 2.5)
+    on = _engagement(2.0, 0.0, 8.0, 2.5)
+    assert min(c.vx_body_m_s for t, c in off if t < 3.0) < -0.2
+    assert min(c.vx_body_m_s for t, c in on if t < 3.0) > -0.2
