@@ -373,13 +373,17 @@ class Follower:
     def _engage_shape(self, t_s: float, motion: TargetMotionEstimate | None,
                       values: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
         """During the engagement blend: no forward/right command against the target's estimated motion (when
-        the target moves faster than :data:`ENGAGE_DIRECTION_MIN_M_S` along that axis), then the blend from the
-        vehicle's own motion (:class:`control.soft_start.EngageBlend`)."""
+        the target moves faster than :data:`ENGAGE_DIRECTION_MIN_M_S` along that axis), no backing off unless the
+        target comes towards the vehicle (the distance estimate may be biased; backing off from a target that
+        drives away is the transient users hate), then the blend from the vehicle's own motion
+        (:class:`control.soft_start.EngageBlend`). After the blend the distance loop is in full charge."""
         vx, vy, vz, yaw_rate = values
-        if self.engage_blend.enabled and motion is not None:
-            tf, tr = motion.velocity_body_m_s
+        if self.engage_blend.enabled:
+            tf, tr = motion.velocity_body_m_s if motion is not None else (0.0, 0.0)
             if abs(tf) > ENGAGE_DIRECTION_MIN_M_S and vx * tf < 0.0:
                 vx = 0.0
+            if vx < 0.0 and not tf < -ENGAGE_DIRECTION_MIN_M_S:
+                vx = 0.0  # no backing off at engagement unless the target comes towards the vehicle
             if abs(tr) > ENGAGE_DIRECTION_MIN_M_S and vy * tr < 0.0:
                 vy = 0.0
         return self.engage_blend.blend(t_s, (vx, vy, vz, yaw_rate))
