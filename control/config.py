@@ -173,6 +173,11 @@ class FollowConfig:
         0.5, "s", "Time constant of the low-pass on the estimated target and vehicle ground velocities used by "
         "the feed-forward terms.", gt=0.0, le=10.0,
     )
+    ground_point_offset_m: float = param(
+        0.0, "m", "ground_plane: the distance is measured to a point this far beyond the target's nearest ground "
+        "point (the ray through the box's bottom edge), along the line of sight; e.g. half the target's length to "
+        "hold the distance to its centre (0 = to the nearest point).", ge=0.0, le=50.0,
+    )
     min_ground_ray_deg: float = param(
         3.0, "deg", "ground_plane: the camera ray must point at least this far below the horizon.", gt=0.0, lt=90.0
     )

@@ -46,7 +46,8 @@ class DistanceEstimator:
     ``box_size``: ``d = desired_distance_m * s_ref / s`` with ``s = sqrt(w * h)`` (pixels) and ``s_ref``
     the size when follow engaged (the user engages at about the desired distance, so engaging causes
     no forward transient). ``ground_plane``: the ray through the box's bottom centre (the target's
-    foot point) is intersected with flat ground ``height_agl_m`` below the camera.
+    foot point) is intersected with flat ground ``height_agl_m`` below the camera; that nearest ground point is
+    moved ``follow.ground_point_offset_m`` further along the line of sight (e.g. to the target's centre).
     """
 
     def __init__(self, config: ControlConfig) -> None:
@@ -73,6 +74,10 @@ class DistanceEstimator:
             c, s = math.cos(telemetry.yaw_rad), math.sin(telemetry.yaw_rad)
             forward = offset[0] * c + offset[1] * s
             right = -offset[0] * s + offset[1] * c
+            near = math.hypot(forward, right)
+            if follow.ground_point_offset_m > 0.0 and near > 1e-6:  # from the nearest point to the chosen one
+                stretch = (near + follow.ground_point_offset_m) / near
+                forward, right = forward * stretch, right * stretch
             return TargetGeometry(az, el, math.atan2(right, forward), math.hypot(forward, right), forward, right)
         if self.reference_size_px is None:
             return TargetGeometry(az, el, bearing, None, None, None, "box_size: no reference size (not engaged)")

@@ -7,6 +7,7 @@ import math
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from control.config import ControlConfig
 from control.motion_estimates import TargetMotion, VehicleMotion
@@ -140,3 +141,15 @@ def test_engagement_never_commands_against_the_targets_motion() -> None:
     on = _engagement(2.0, 0.0, 8.0, 2.5)
     assert min(c.vx_body_m_s for t, c in off if t < 3.0) < -0.2
     assert min(c.vx_body_m_s for t, c in on if t < 3.0) > -0.2
+
+
+def test_ground_point_offset_moves_the_distance_to_a_point_beyond_the_nearest_edge() -> None:
+    from control.controllers import DistanceEstimator
+    from test_control_closed_loop import CAM
+
+    world = World(target_n=12.0, target_e=3.0, gimbal_pitch=math.radians(-30))
+    box = world.box()
+    near = DistanceEstimator(_walking_config()).estimate(box, CAM, world.telemetry())
+    far = DistanceEstimator(_walking_config(ground_point_offset_m=2.0)).estimate(box, CAM, world.telemetry())
+    assert far.distance_m == pytest.approx(near.distance_m + 2.0)
+    assert far.bearing_body_rad == pytest.approx(near.bearing_body_rad)
