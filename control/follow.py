@@ -325,7 +325,9 @@ class Follower:
         self.last_target_motion = motion
         f = self.config.follow
         ff_speed, ff_yaw = (0.0, 0.0), 0.0
-        if motion is not None:
+        # Feed-forward needs a metric ground offset: only the ground_plane estimate gives one (box_size's offset
+        # scales with the slant range, whose rate is not the target's ground speed).
+        if motion is not None and f.distance_source == "ground_plane":
             k = f.target_velocity_feedforward * scale
             ff_speed = (k * motion.velocity_body_m_s[0], k * motion.velocity_body_m_s[1])
             ff_yaw = self.config.yaw.target_motion_feedforward * scale * motion.line_of_sight_rate_rad_s
@@ -340,14 +342,24 @@ class Follower:
         azimuth, elevation = self._gimbal_angles(geometry, telemetry, dt)
         gimbal = self.gimbal.update(azimuth, elevation, telemetry.gimbal_pitch_rad,
                                     telemetry.gimbal_yaw_rad, dt, scale * (weight if self.engage_blend.enabled else 1.0))
-        vx, vy = self.speed.update(geometry, dt, scale, ff_speed, desired)
+        # While blending, the distance loop's own limit ramps with the weight (as the soft start's did), so its
+        # integrator does not wind up on an output the blend holds back.
+        vx, vy = self.speed.update(geometry, dt, scale * (weight if self.engage_blend.enabled else 1.0), ff_speed,
+                                   desired)
         vz = self.height.update(telemetry.height_agl_m, dt, scale)
         if weight < 1.0:
             vx, vy, vz, yaw_rate = self._engage_shape(t_s, motion, (vx, vy, vz, yaw_rate))
-        if self.speed_shapers is not None:
-            vx, vy = self.speed_shapers[0].update(vx, dt), self.speed_shapers[1].update(vy, dt)
+        if self.speed_shapers is not None:  # the shaped command never exceeds the (coasting-scaled) limit
+            limit = self.speed.forward_pid.output_limit * scale
+            vx = self.speed_shapers[0].update(vx, dt)
+            vy = self.speed_shapers[1].update(vy, dt)
+            speed = math.hypot(vx, vy)
+            if speed > limit:
+                vx = self.speed_shapers[0].bound(abs(vx) * limit / speed)
+                vy = self.speed_shapers[1].bound(abs(vy) * limit / speed)
         if self.yaw_shaper is not None:
             yaw_rate = self.yaw_shaper.update(yaw_rate, dt)
+            yaw_rate = self.yaw_shaper.bound(self.yaw.pid.output_limit * scale)
         if geometry.note:
             reason += f" ({geometry.note}; no forward speed)"
         gimbal_mode = self.config.gimbal.mode if (self.config.gimbal.pitch_enabled or self.config.gimbal.yaw_enabled) else "none"

@@ -54,6 +54,13 @@ class JerkLimiter:
         self.value = new
         return new
 
+    def bound(self, limit: float) -> float:
+        """Clamp the shaped value to ``[-limit, limit]`` (a limit that shrinks, e.g. while coasting, wins over the
+        shaping; the rate is zeroed when it clamps); returns the value."""
+        if self.value is not None and abs(self.value) > limit:
+            self.value, self.rate = math.copysign(limit, self.value), 0.0
+        return 0.0 if self.value is None else self.value
+
 
 class LineOfSightFilter:
     """Critically damped type-2 filter of an angle (rad), time constant ``tau_s`` (see the module doc)."""

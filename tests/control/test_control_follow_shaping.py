@@ -67,8 +67,12 @@ def test_target_motion_estimates_ground_velocity_and_line_of_sight_rate() -> Non
 
 
 def _walking_config(**follow) -> ControlConfig:
+    """ground_plane, with every issue-16 behaviour off unless ``follow`` turns it on (the comparison's base)."""
     cfg = ControlConfig()
-    cfg.follow = replace(cfg.follow, distance_source="ground_plane", **follow)
+    base = {"target_velocity_feedforward": 0.0, "max_jerk_m_s3": 0.0}
+    cfg.follow = replace(cfg.follow, distance_source="ground_plane", **{**base, **follow})
+    cfg.yaw = replace(cfg.yaw, target_motion_feedforward=0.0, max_jerk_deg_s3=0.0)
+    cfg.state_machine = replace(cfg.state_machine, engage_blend_s=0.0)
     return cfg
 
 
@@ -104,7 +108,8 @@ def test_target_velocity_feedforward_reduces_the_lag_behind_an_accelerating_targ
 def test_gimbal_measurement_filter_quiets_the_rate_without_costing_centring() -> None:
     noise, centring = {}, {}
     for tau in (0.0, 0.4):
-        cfg = ControlConfig()
+        cfg = _walking_config()
+        cfg.follow = replace(cfg.follow, distance_source="box_size")
         cfg.gimbal = replace(cfg.gimbal, measurement_filter_tau_s=tau)
         world = World(target_n=12.0, gimbal_pitch=math.radians(-30))  # standing target
         trace = run_loop(world, cfg, 16.0, seed=6, noise_px=2.5, drop_prob=0.0)
