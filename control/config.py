@@ -99,7 +99,7 @@ class YawConfig(_AngularLoopRadians):
         "changes by at most this per second (0 = off: slew limit only).", ge=0.0, le=36000.0,
     )
     target_motion_feedforward: float = param(
-        0.8, "-", "Share of the line-of-sight rate caused by the target's estimated ground motion (relative to "
+        0.0, "-", "Share of the line-of-sight rate caused by the target's estimated ground motion (relative to "
         "the vehicle) added to the yaw-rate command (0 = off, 1 = full); with follow.distance_source = ground_plane only.",
         ge=0.0, le=2.0,
     )
@@ -167,7 +167,7 @@ class FollowConfig:
         "max_accel_m_s2) changes by at most this per second (0 = off: slew limit only).", ge=0.0, le=500.0,
     )
     target_velocity_feedforward: float = param(
-        0.8, "-", "Share of the target's estimated ground velocity (along the vehicle's forward and, with "
+        0.0, "-", "Share of the target's estimated ground velocity (along the vehicle's forward and, with "
         "lateral_enabled, right axis) added to the speed command (0 = off, 1 = full); ground_plane only (box_size "
         "gives no metric ground offset).", ge=0.0, le=2.0,
     )
@@ -260,7 +260,7 @@ class StateMachineConfig:
         le=60.0,
     )
     engage_blend_s: float = param(
-        2.0, "s", "Direction-correct engagement: over this time after follow engages the horizontal, vertical and "
+        0.0, "s", "Direction-correct engagement: over this time after follow engages the horizontal, vertical and "
         "yaw commands blend linearly from the vehicle's own motion (from its telemetry) into the controllers' "
         "(instead of starting from zero); 0 = off.", ge=0.0, le=60.0,
     )
