@@ -158,3 +158,18 @@ def test_ground_point_offset_moves_the_distance_to_a_point_beyond_the_nearest_ed
     far = DistanceEstimator(_walking_config(ground_point_offset_m=2.0)).estimate(box, CAM, world.telemetry())
     assert far.distance_m == pytest.approx(near.distance_m + 2.0)
     assert far.bearing_body_rad == pytest.approx(near.bearing_body_rad)
+
+
+def test_shaped_commands_still_shrink_with_the_coasting_limit() -> None:
+    from test_control_closed_loop import _commands_between
+
+    cfg = _walking_config(max_jerk_m_s3=1.0)  # a slow shaper: without its bound it would lag the shrinking limit
+    cfg.follow = replace(cfg.follow, distance_source="box_size")
+    world = World(target_n=10.0, target_vn=2.0, gimbal_pitch=math.radians(-25))
+    trace = run_loop(world, cfg, 10.0, seed=7, drop_prob=0.0, hide=lambda t: 6.0 <= t < 10.0)
+    coast = next(tr for tr in trace.transitions if tr.to_state is FollowState.COASTING)
+    rows = _commands_between(trace, coast.t_s, coast.t_s + cfg.state_machine.coast_timeout_s)
+    assert rows
+    for t, c, s in rows:
+        remaining = 1.0 - (t - coast.t_s) / cfg.state_machine.coast_timeout_s
+        assert math.hypot(c.vx_body_m_s, c.vy_body_m_s) <= cfg.follow.max_speed_m_s * max(0.0, remaining) + 1e-6
