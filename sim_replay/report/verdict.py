@@ -158,24 +158,23 @@ FLIGHT_GOALS: tuple[Goal, ...] = (
 )
 
 
-def _jerk_steady(m: FlightMetrics) -> Measurement:
+def _steady(m: FlightMetrics, attr: str, unit: str) -> Measurement:
+    """A follow-quality value measured over the frames of steady following (``attr`` of ``follow_quality``)."""
     q = m.follow_quality
     if q is None:
         return _not_measured(m, "follow_quality")
-    if q.velocity_jerk_rms_steady_m_s3 is None:
+    v = getattr(q, attr)
+    if v is None:
         return Measurement(None, "not measured", "no frame of steady following (steady target, settled)")
-    v = q.velocity_jerk_rms_steady_m_s3
-    return Measurement(v, f"{v:.2f} m/s^3", f"over {q.steady_frames} frames of steady following")
+    return Measurement(v, f"{v:.2f} {unit}", f"over {q.steady_frames} frames of steady following")
+
+
+def _jerk_steady(m: FlightMetrics) -> Measurement:
+    return _steady(m, "velocity_jerk_rms_steady_m_s3", "m/s^3")
 
 
 def _gimbal_noise(m: FlightMetrics) -> Measurement:
-    q = m.follow_quality
-    if q is None:
-        return _not_measured(m, "follow_quality")
-    if q.gimbal_rate_noise_rms_deg_s is None:
-        return Measurement(None, "not measured", "no frame of steady following (steady target, settled)")
-    v = q.gimbal_rate_noise_rms_deg_s
-    return Measurement(v, f"{v:.2f} deg/s", f"over {q.steady_frames} frames of steady following")
+    return _steady(m, "gimbal_rate_noise_rms_deg_s", "deg/s")
 
 
 def _reacquired(m: FlightMetrics) -> Measurement:
