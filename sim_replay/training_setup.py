@@ -120,6 +120,12 @@ def load_training_file(path: Optional[str | Path]) -> TrainingFile:
         if errors or tf is None:
             raise UserError(f"training configuration {p}: " + "; ".join(errors))
         source = str(p)
+    for d in tf.data:  # "~/data/..." in a training file means the user's home, as on the command line
+        for key in ("root", "backgrounds", "teacher_models"):
+            if getattr(d, key):
+                setattr(d, key, str(Path(getattr(d, key)).expanduser()))
+    if tf.train.init_checkpoint:
+        tf.train.init_checkpoint = str(Path(tf.train.init_checkpoint).expanduser())
     problems = [f"train.{e}" for e in tf.train.problems()] + tf.selection_fit.problems("selection_fit.")
     for i, d in enumerate(tf.data):
         k = f"data[{i}]"

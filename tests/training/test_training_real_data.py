@@ -109,7 +109,7 @@ weight = 0.5
     assert "data[0].backgrounds: required" in err and "data[0].root: folder not found" in err
 
 
-def test_otb_style_sequences_are_a_training_format(tmp_path):
+def test_otb_style_sequences_are_a_training_format(tmp_path, monkeypatch):
     from sim_replay.training_setup import build_sources, load_training_file
 
     seq = tmp_path / "otb" / "car1"
@@ -118,7 +118,8 @@ def test_otb_style_sequences_are_a_training_format(tmp_path):
         cv2.imwrite(str(seq / "img" / f"{i + 1:04d}.jpg"), np.full((60, 80, 3), 30 * i, np.uint8))
     (seq / "groundtruth_rect.txt").write_text("10,10,20,20\n11,10,20,20\n12,10,20,20\n13,10,20,20\n")
     cfg = tmp_path / "t.toml"
-    cfg.write_text(f'[[data]]\nformat = "otb"\nroot = "{tmp_path / "otb"}"\n')
+    monkeypatch.setenv("HOME", str(tmp_path))
+    cfg.write_text('[[data]]\nformat = "otb"\nroot = "~/otb"\n')  # "~" is the user's home, as in a shell
     (src,) = build_sources(load_training_file(cfg), progress=False)
     assert len(src.videos) == 1 and len(src.videos[0]) == 4 and src.videos[0].box(3) == (13.0, 10.0, 20.0, 20.0)
 
