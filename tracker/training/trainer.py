@@ -32,6 +32,7 @@ from tracker.checkpoint import save_checkpoint
 from tracker.losses import SIMILARITY_LOSSES, sglatrack_loss
 from tracker.models import SGLATrack, build_sglatrack
 from tracker.models.backbone import SIMILARITY_TARGETS
+from tracker.names import VARIANT_NAMES
 from tracker.training.data import PairSampler, SamplingConfig
 
 AMP_MODES = ("off", "bf16", "fp16")
@@ -98,8 +99,8 @@ class TrainConfig:
     def problems(self) -> list[str]:
         """Every invalid value, as ``key: problem``."""
         p = []
-        if self.variant not in ("deit", "vit", "eva"):
-            p.append(f"variant: unknown {self.variant!r} (deit, vit, eva)")
+        if self.variant not in VARIANT_NAMES:
+            p.append(f"variant: unknown {self.variant!r} ({', '.join(VARIANT_NAMES)})")
         for k in ("epochs", "samples_per_epoch", "batch_size", "log_every"):
             if getattr(self, k) < 1:
                 p.append(f"{k}: must be >= 1, got {getattr(self, k)}")
