@@ -168,6 +168,7 @@ def test_user_mistake_is_one_error_line_and_exit_2(argv, names, says, paths, cap
 @pytest.mark.slow
 @pytest.mark.parametrize("extra, times", [(["--connect", "udpin:127.0.0.1:99999"], 10), (["--signing-key", "MISSING"], 4)],
                          ids=["bad connect URL", "missing signing key"])
+@pytest.mark.slow
 def test_run_start_up_errors_exit_2_every_time(extra, times, paths, tmp_path):
     """The camera reader thread must be stopped before the error exits (it used to abort with exit 134 in 10 of
     14 runs). A bad URL fails after the camera opened; a bad key file is now refused before it opens."""

@@ -56,6 +56,7 @@ def test_init_box_outside_the_first_frame(tmp_path, capsys):
     assert "outside" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_sglatrack_without_checkpoint_or_missing_checkpoint(tmp_path, capsys):
     from tracker.weights import project_weights
 
@@ -81,6 +82,7 @@ def test_unavailable_classical_tracker_is_a_clear_error(tmp_path, capsys):
     assert "opencv-contrib" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_mil_tracks_the_generated_clip_and_writes_video(tmp_path, capsys):
     clip = generate_demo_clip(tmp_path / "clip.mp4", num_frames=40)
     out, vid = tmp_path / "res.txt", tmp_path / "annotated.mp4"
@@ -96,6 +98,7 @@ def test_mil_tracks_the_generated_clip_and_writes_video(tmp_path, capsys):
     assert "FPS" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_sglatrack_on_png_directory_equals_official_benchmark_loop(tmp_path, golden_checkpoint, golden_sequence):
     """The official benchmark loop writes frames as PNG and reads them back: so does this test, via the CLI,
     for a directory and for a printf pattern."""
@@ -122,6 +125,7 @@ def test_unreadable_image_names_the_file(tmp_path, capsys):
     assert "0002.png" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_demo_runs_from_a_fresh_directory(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     assert main(["track", "--demo", "--tracker", "mil", "--quiet"]) == 0
@@ -139,6 +143,7 @@ def test_model_info_prints_paper_numbers(capsys):
     assert '"layer_adaptive"' in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_real_footage_smoke(media_dir, tmp_path):
     """Real MJPEG footage decodes and MIL follows a walking pedestrian (no ground truth exists for this clip;
     the pedestrian initialised here walks about 110 px to the left in the first 30 frames)."""

@@ -60,6 +60,7 @@ def _run(root, out):
     return json.loads(buf.getvalue())
 
 
+@pytest.mark.slow
 def test_sequences_are_scored(linked_run):
     out, data = linked_run
     overall = data["trackers"][0]["overall"]
@@ -70,6 +71,7 @@ def test_sequences_are_scored(linked_run):
     assert {r["sequence"]: r["status"] for r in data["runs"]} == {"slow": "done", "fast": "done"}
 
 
+@pytest.mark.slow
 def test_controller_statistics_and_the_mock_received_setpoints(linked_run):
     out, data = linked_run
     link = data["through_link"]
@@ -99,6 +101,7 @@ def test_controller_statistics_and_the_mock_received_setpoints(linked_run):
     assert all(link[n]["time_in_state_s"]["following"] > 0.5 for n in ("slow", "fast"))
 
 
+@pytest.mark.slow
 def test_resumed_run_keeps_the_statistics_and_table_output(linked_run, scenarios, capsys):
     out, data = linked_run
     again = _run(scenarios, out)

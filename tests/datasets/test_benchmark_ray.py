@@ -50,6 +50,7 @@ def test_workers_and_ray_exclude_each_other(scenarios, tmp_path, capsys):
     assert "exclude each other" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_sequences_run_as_ray_tasks_on_a_local_instance(scenarios, tmp_path, capsys):
     ray = pytest.importorskip("ray")
     out = tmp_path / "out"

@@ -79,6 +79,7 @@ def test_resume_skips_complete_and_redoes_partial(otb_root, tmp_path):
     assert np.isfinite(summary.fps)
 
 
+@pytest.mark.slow
 def test_two_workers_give_the_same_results_as_one(otb_root, tmp_path):
     ds = load_dataset("otb", otb_root)
     s1 = run_benchmark(ds, tmp_path / "w1", BenchmarkConfig(tracker_factory=make_template_tracker, workers=1))
@@ -93,6 +94,7 @@ def test_two_workers_give_the_same_results_as_one(otb_root, tmp_path):
     np.testing.assert_allclose(read_result_boxes(tmp_path / "w2" / "Basket.txt")[:, 0], 10 + 2 * np.arange(8))
 
 
+@pytest.mark.slow
 def test_unreadable_frame_stops_or_is_skipped(otb_root, tmp_path, capsys):
     (otb_root / "Car" / "img" / "0004.jpg").write_bytes(b"\x00garbage")
     ds = load_dataset("otb", otb_root)
@@ -123,6 +125,7 @@ def test_sequence_selection_and_user_errors(otb_root, tmp_path, capsys):
     assert "--workers must be at least 1" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_benchmark_with_nano(otb_root, nano_models_dir, tmp_path, capsys):
     """``benchmark --tracker nano`` (the spec travels into BenchmarkConfig, two worker processes build it)."""
     out = tmp_path / "nano"

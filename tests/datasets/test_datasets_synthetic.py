@@ -58,6 +58,7 @@ def test_registered_and_builtins_are_the_sequences():
     assert set(builtin_scenarios()) >= {"straight_road", "occlusion_bridge"}
 
 
+@pytest.mark.slow
 def test_root_scenarios_whole_duration_gt_and_attributes(small_root):
     d = load_dataset("synthetic", small_root)
     assert [s.name for s in d] == ["car", "second"]  # names from the files, found recursively
@@ -78,6 +79,7 @@ def test_root_scenarios_whole_duration_gt_and_attributes(small_root):
     assert set(d.attribute_names) == set(ATTRIBUTE_NAMES)
 
 
+@pytest.mark.slow
 def test_deterministic_for_a_seed_and_different_for_another(small_root):
     a = load_dataset("synthetic", small_root, sequences=["car"], options={"seed": 5, "max_frames": 6}).sequences[0]
     b = load_dataset("synthetic", small_root, sequences=["car"], options={"seed": 5, "max_frames": 6}).sequences[0]

@@ -3,6 +3,8 @@ tracker: the COMMAND_ACK is the tracker's real outcome, a box it cannot start on
 reason, and nothing a ground station selects can crash the loop (issue 15, defect 2)."""
 from __future__ import annotations
 
+import pytest
+
 import time
 
 from app.mavlink._pymavlink import mav
@@ -21,6 +23,7 @@ def _gcs_setup(harness):
     return mock, link, gcs
 
 
+@pytest.mark.slow
 def test_selection_ack_is_the_trackers_real_outcome(harness):
     mock, link, gcs = _gcs_setup(harness)
     loop = mil_loop(link)
@@ -53,6 +56,7 @@ def test_selection_ack_is_the_trackers_real_outcome(harness):
     assert link.following
 
 
+@pytest.mark.slow
 def test_selection_not_taken_without_frames_is_temporarily_rejected(harness):
     mock, link, gcs = _gcs_setup(harness)
     loop = mil_loop(link)

@@ -17,6 +17,7 @@ def test_mock_survives_hostile_values(personality):
     assert r.by_message["COMMAND_LONG"] > 500 and r.by_message["SET_POSITION_TARGET_LOCAL_NED"] > 200
 
 
+@pytest.mark.slow
 def test_follow_loop_survives_hostile_values_and_setpoints_stay_within_limits():
     r = fuzz_follow_loop(3000, seed=5)
     assert r.ok, r.problems

@@ -39,6 +39,7 @@ def test_gimbal_angles_and_rates(harness, personality, protocol):
     wait_until(lambda: mock.gimbal_attitude()[0] > p0 + 0.1, 5, "gimbal moving up")
 
 
+@pytest.mark.slow
 def test_camera_tracking_round_trip_through_autopilot_routing(harness):
     # port 0: the app's link; port 1: a ground station. The mock routes between them like ArduPilot.
     mock, ports = harness.mock("ardupilot", n_ports=2)

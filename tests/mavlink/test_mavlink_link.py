@@ -62,6 +62,7 @@ def test_command_rejection_is_a_clear_error(harness, personality):
 
 
 @pytest.mark.parametrize("personality", PERSONALITIES)
+@pytest.mark.slow
 def test_setpoints_move_vehicle_in_body_frame(harness, personality):
     mock, link = harness.flying(personality)
     _, _, st = mock.snapshot()
@@ -95,6 +96,7 @@ def test_setpoints_move_vehicle_in_body_frame(harness, personality):
 
 
 @pytest.mark.parametrize("personality", PERSONALITIES)
+@pytest.mark.slow
 def test_setpoints_are_clamped_to_limits(harness, personality):
     mock, link = harness.flying(personality, link_kw={"limits": link_config_from_mapping(
         {"limits": {"max_horizontal_speed_m_s": 1.0, "max_up_speed_m_s": 0.5, "max_yaw_rate_rad_s": 0.2}}).limits})
@@ -113,6 +115,7 @@ def test_setpoints_are_clamped_to_limits(harness, personality):
 
 
 @pytest.mark.parametrize("personality", PERSONALITIES)
+@pytest.mark.slow
 def test_stale_setpoints_give_one_brake_then_silence(harness, personality):
     # the link's timeout is real time, the mock's simulated: keep the link's below PX4's COM_OF_LOSS_T / speedup
     mock, link = harness.flying(personality, link_kw={"setpoint_timeout_s": 0.15})
@@ -133,6 +136,7 @@ def test_stale_setpoints_give_one_brake_then_silence(harness, personality):
 
 
 @pytest.mark.parametrize("personality", PERSONALITIES)
+@pytest.mark.slow
 def test_pilot_mode_change_stops_commanding_within_one_cycle(harness, personality):
     mock, link = harness.flying(personality)
     pilot_mode = "LOITER" if personality == "ardupilot" else "POSCTL"
@@ -168,6 +172,7 @@ def test_pilot_mode_change_stops_commanding_within_one_cycle(harness, personalit
 
 
 @pytest.mark.parametrize("personality", PERSONALITIES)
+@pytest.mark.slow
 def test_link_cut_is_noticed_and_commanding_stops(harness, personality):
     mock, link = harness.flying(personality, link_kw={"link_timeout_s": 1.0})
     for _ in range(10):

@@ -9,6 +9,8 @@
 """
 from __future__ import annotations
 
+import pytest
+
 import time
 
 from app.mavlink._pymavlink import mav
@@ -25,6 +27,7 @@ def _nonzero(sp) -> bool:
     return any(v != 0.0 for v in (s.vx_m_s, s.vy_m_s, s.vz_m_s, s.yaw_rate_rad_s))
 
 
+@pytest.mark.slow
 def test_setpoints_stop_within_one_cycle_of_an_overdue_heartbeat_and_one_brake(harness):
     mock, link = harness.flying("ardupilot")
     wait_until(lambda: link.heartbeat_interval_s is not None and link.heartbeat_interval_s < 0.2, 5,
@@ -60,6 +63,7 @@ def _setpoints_after(link, t: float) -> int:
     return sum(1 for s in list(link.sent_setpoints) if s.time_s > t and s.kind == "setpoint")
 
 
+@pytest.mark.slow
 def test_following_reengages_only_on_pilot_entry_or_gcs_command(harness):
     mock, link = harness.flying("ardupilot", mock_kw={"n_ports": 2},
                                 link_kw={"camera_tracking": CameraTrackingConfig(gcs_system_ids=(255,))})

@@ -69,6 +69,7 @@ def test_forged_frame_checker_keeps_stream_timestamps():
     assert not check_signature_verify_first(rx, first, 1, 1)  # stale
 
 
+@pytest.mark.slow
 def test_forged_autopilot_stream_does_not_stop_following(harness, tmp_path):
     mock, link = harness.flying("ardupilot", mock_kw={"signing_key": KEY},
                                 link_kw={"signing": _key_file_config(tmp_path), "link_timeout_s": 1.0})

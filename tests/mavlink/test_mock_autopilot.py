@@ -50,6 +50,7 @@ def test_heartbeat_version_and_unsupported(harness, personality, autopilot, cust
     assert recv_type(gcs, "ATTITUDE", 0.5) is None
 
 
+@pytest.mark.slow
 def test_ardupilot_brakes_after_guid_timeout(harness):
     mock, link = harness.flying("ardupilot", link_kw={"setpoint_timeout_s": 30.0})
     for _ in range(10):
@@ -66,6 +67,7 @@ def test_ardupilot_brakes_after_guid_timeout(harness):
     assert not stop_event
 
 
+@pytest.mark.slow
 def test_px4_refuses_offboard_without_stream_and_fails_safe(harness):
     mock, ports = harness.mock("px4")
     link = harness.link(ports[0])
@@ -87,6 +89,7 @@ def test_px4_refuses_offboard_without_stream_and_fails_safe(harness):
     assert t_failsafe - t_last >= 1.0
 
 
+@pytest.mark.slow
 def test_takeoff_land_and_mode_changes(harness):
     mock, ports = harness.mock("ardupilot")
     link = harness.link(ports[0])
@@ -101,6 +104,7 @@ def test_takeoff_land_and_mode_changes(harness):
     assert mock.snapshot()[2].on_ground
 
 
+@pytest.mark.slow
 def test_scheduled_faults_pilot_mode_gps_loss_and_cut(harness):
     faults = FaultConfig(pilot_mode_change_at_s=2.0, gps_loss_at_s=6.0, link_cut_at_s=9.0, link_restore_at_s=30.0)
     mock, ports = harness.mock("ardupilot", start_mode="GUIDED", start_armed_in_air_alt_m=10.0, faults=faults)
@@ -115,6 +119,7 @@ def test_scheduled_faults_pilot_mode_gps_loss_and_cut(harness):
     assert mock.sim_time_s >= 30.0
 
 
+@pytest.mark.slow
 def test_packet_loss_and_latency(harness):
     mock, ports = harness.mock("px4", faults=FaultConfig(packet_loss=0.3, latency_s=0.4, seed=3))
     gcs = harness.gcs(ports[0])

@@ -71,6 +71,7 @@ def test_nan_in_any_command_is_denied_and_the_mock_keeps_running(harness, person
     assert _command(gcs, mav.MAV_CMD_COMPONENT_ARM_DISARM, [1]).result == mav.MAV_RESULT_ACCEPTED
 
 
+@pytest.mark.slow
 def test_nan_velocity_setpoints_in_guided_are_ignored(harness):
     mock, link = harness.flying("ardupilot")
     gcs = harness.gcs(mock.links[0].conn.port.getsockname()[1], sysid=255, compid=190)

@@ -18,6 +18,7 @@ POSCTL, HOLD, OFFBOARD = 11, 3, 7
 
 
 @pytest.mark.parametrize("personality", ["ardupilot", "px4"])
+@pytest.mark.slow
 def test_mavsdk_sees_reads_and_commands_the_mock(harness, personality):
     mock, ports = harness.mock(personality, speedup=2.0)
     sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))

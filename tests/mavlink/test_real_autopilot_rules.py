@@ -124,6 +124,7 @@ def test_px4_takeoff_without_home_fails_clearly_and_sends_nothing(harness) -> No
 
 
 @pytest.mark.parametrize("personality", ["ardupilot", "px4"])
+@pytest.mark.slow
 def test_vehicle_without_gimbal_sets_up_as_a_fixed_camera(harness, personality) -> None:
     mock, ports = harness.mock(personality, gimbal=GimbalModelConfig(protocol="none"))
     link = harness.link(ports[0], gimbal=GimbalConfig(protocol="auto", discovery_timeout_s=0.5))

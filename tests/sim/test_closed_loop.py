@@ -23,6 +23,7 @@ def _first(states: list[str], wanted: set[str], start: int = 0) -> int:
 
 
 @pytest.mark.parametrize("personality", ["ardupilot", "px4"])
+@pytest.mark.slow
 def test_vehicle_follows_the_car(straight_road, tmp_path, personality):
     r = flight(straight_road, tmp_path, personality=personality, duration_s=13.0)
     assert r.frames == 195
@@ -39,6 +40,7 @@ def test_vehicle_follows_the_car(straight_road, tmp_path, personality):
     assert all(f["sent"]["setpoint"] for f in rec.frames[10:])
 
 
+@pytest.mark.slow
 def test_link_cut_stops_the_app_and_the_vehicle_brakes(straight_road, tmp_path):
     r = flight(straight_road, tmp_path, duration_s=14.0, link_cut_at_s=7.0)
     cut = int(7.0 * FPS)
@@ -55,6 +57,7 @@ def test_link_cut_stops_the_app_and_the_vehicle_brakes(straight_road, tmp_path):
     assert max(r.vehicle_speeds_m_s[-10:]) < 0.5
 
 
+@pytest.mark.slow
 def test_pilot_mode_change_stops_commanding_at_once(straight_road, tmp_path):
     r = flight(straight_road, tmp_path, duration_s=10.0, pilot_mode_change_at_s=5.0)
     change = int(5.0 * FPS)
@@ -67,6 +70,7 @@ def test_pilot_mode_change_stops_commanding_at_once(straight_road, tmp_path):
     assert max(r.vehicle_speeds_m_s[-10:]) < 1.0  # LOITER brakes the vehicle
 
 
+@pytest.mark.slow
 def test_camera_stall_brakes_and_holds(straight_road, tmp_path):
     r = flight(straight_road, tmp_path, duration_s=10.0, camera_stall_from_s=5.0)
     stall = int(5.0 * FPS)
@@ -78,6 +82,7 @@ def test_camera_stall_brakes_and_holds(straight_road, tmp_path):
     assert max(r.vehicle_speeds_m_s[-5:]) < 1.0  # the link's brake, then the autopilot's timeout
 
 
+@pytest.mark.slow
 def test_occlusion_coasts_then_reacquires_or_holds(bridge_scenario, tmp_path):
     r = flight(bridge_scenario, tmp_path, duration_s=14.0)
     follow = _first(r.states, {"following"})
@@ -95,6 +100,7 @@ def test_occlusion_coasts_then_reacquires_or_holds(bridge_scenario, tmp_path):
     assert max(coast_v) <= rec.header["control_config"]["follow"]["max_speed_m_s"] + 1e-9
 
 
+@pytest.mark.slow
 def test_record_rerun_reproduces_the_flight_exactly_and_differs_with_other_gains(straight_road, tmp_path):
     flight(straight_road, tmp_path, duration_s=6.0)
     rec = read_record(tmp_path / "record.jsonl")

@@ -2,12 +2,15 @@
 app's follow loop) scored into the goal table."""
 from __future__ import annotations
 
+import pytest
+
 import json
 
 from app.cli import main
 from sim_replay.report.verdict import MATRIX_GOALS
 
 
+@pytest.mark.slow
 def test_fly_matrix_flies_every_cell_and_writes_the_table(tmp_path, capsys):
     out = tmp_path / "matrix"
     argv = ["fly-matrix", "--scenarios", "straight_road,default", "--seeds", "101,", "--personality", "both",

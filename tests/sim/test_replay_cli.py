@@ -18,6 +18,7 @@ from sim_replay.synthetic.open_loop import render_sequence
 from sim_replay.synthetic.scenario import load_scenario
 
 
+@pytest.mark.slow
 def test_replay_writes_the_report_folder(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["replay", "--scenario", "straight_road", "--duration", "4", "--out", str(out), "--quiet"]) == 0
@@ -37,6 +38,7 @@ def test_replay_writes_the_report_folder(tmp_path, capsys):
     assert img is not None and img.shape[0] > 200
 
 
+@pytest.mark.slow
 def test_replay_flies_with_nano(tmp_path, capsys, nano_models_dir):
     out = tmp_path / "nano"
     assert main(["replay", "--scenario", "straight_road", "--duration", "3", "--tracker", "nano", "--nano-models",
@@ -47,6 +49,7 @@ def test_replay_flies_with_nano(tmp_path, capsys, nano_models_dir):
     assert "nano" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_replay_of_a_record_with_the_same_and_other_gains(tmp_path, capsys):
     out = tmp_path / "flight"
     assert main(["replay", "--scenario", "straight_road", "--duration", "3", "--out", str(out), "--quiet",
@@ -72,6 +75,7 @@ def test_replay_of_a_record_with_the_same_and_other_gains(tmp_path, capsys):
     (["replay", "--checkpoint", "/nonexistent/ck.pth"], "checkpoint not found"),
     (["replay", "--duration", "-3"], "--duration"),
 ])
+@pytest.mark.slow
 def test_replay_bad_input_is_a_clear_error(argv, message, capsys, tmp_path):
     assert main(argv + ["--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
@@ -116,6 +120,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_run_follows_from_a_video_and_shuts_down_cleanly_on_sigterm(tmp_path):
     """The onboard command against the mock (already flying in GUIDED), a real video file as camera, the
     target from --init-box; SIGTERM ends it with a brake and a complete flight record."""

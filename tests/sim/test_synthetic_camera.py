@@ -72,6 +72,7 @@ def test_occluder_hides_the_target():
     assert f.target.occluded_fraction > 0.9 and f.target.visible_fraction < 0.1
 
 
+@pytest.mark.slow
 def test_render_is_deterministic_for_a_seed_and_differs_across_seeds():
     s = load_scenario("straight_road")
     a = render_sequence(s, num_frames=3)
@@ -83,6 +84,7 @@ def test_render_is_deterministic_for_a_seed_and_differs_across_seeds():
     assert a.frames[0].shape == (360, 640, 3) and a.frames[0].dtype == np.uint8
 
 
+@pytest.mark.slow
 def test_leaving_the_field_of_view_gives_absent_ground_truth():
     seq = render_sequence(load_scenario("leaves_fov"), num_frames=int(20 * 15))
     assert not np.isnan(seq.gt_boxes[0]).any()

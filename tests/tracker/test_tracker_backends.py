@@ -42,6 +42,7 @@ def test_this_machine_runs_the_exported_backends():
 
 @pytest.mark.parametrize("backend", FP32_BACKENDS)
 @pytest.mark.parametrize("run", ["closed", "open"])
+@pytest.mark.slow
 def test_fp32_backends_reproduce_the_golden_run(golden_checkpoint, golden_sequence, backend, run):
     d = golden_sequence
     t = SGLATrackTracker.from_checkpoint(golden_checkpoint, _cfg(backend))
@@ -79,6 +80,7 @@ def _lowp_check(golden_checkpoint, d, backend: str, device: str = "cpu") -> None
 
 @pytest.mark.skipif(not LOWP_BACKENDS, reason="this CPU has no bfloat16 units (amx_bf16 / avx512_bf16)")
 @pytest.mark.parametrize("backend", LOWP_BACKENDS)
+@pytest.mark.slow
 def test_reduced_precision_backends_on_the_golden_open_loop_run(golden_checkpoint, golden_sequence, backend):
     _lowp_check(golden_checkpoint, golden_sequence, backend)
 
@@ -110,6 +112,7 @@ def test_fp16_graphs_of_cuda_fp16_on_the_cpu(golden_checkpoint, golden_sequence)
 @pytest.mark.slow
 @pytest.mark.skipif(not LOWP_BACKENDS or project_weights() is None,
                     reason="needs a CPU with bfloat16 units and the shipped weights")
+@pytest.mark.slow
 def test_reduced_precision_keeps_the_synthetic_benchmark_auc():
     from sim_replay.backend_accuracy import synthetic_auc
 

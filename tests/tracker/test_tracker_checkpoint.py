@@ -33,6 +33,7 @@ def test_save_and_load_roundtrip_in_official_format(tmp_path):
     assert not list(tmp_path.joinpath("sub").glob("*.tmp"))
 
 
+@pytest.mark.slow
 def test_trainer_file_with_unknown_pickled_classes_loads(tmp_path):
     """Official trainer checkpoints pickle the official code's own classes (settings): they must load without
     those classes and yield the 'net' state dict."""

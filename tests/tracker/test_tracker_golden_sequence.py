@@ -82,6 +82,7 @@ def test_network_decode_on_golden_crops(tracker, golden_sequence):
         np.testing.assert_allclose(out.backbone.pro[0].numpy(), d["open_pro"][t - 1], rtol=0, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_fused_attention_stays_within_documented_tolerance(golden_checkpoint, golden_sequence):
     d = golden_sequence
     fast = SGLATrackTracker.from_checkpoint(golden_checkpoint, SGLATrackConfig(backend="eager", fused_attn=True))

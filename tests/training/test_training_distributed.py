@@ -1,6 +1,8 @@
 """torch.distributed (gloo on CPU): two ranks train in step, rank 0 writes the checkpoint."""
 from __future__ import annotations
 
+import pytest
+
 import os
 import socket
 from pathlib import Path
@@ -30,6 +32,7 @@ def _worker(rank: int, world: int, port: int, out: str) -> None:
     torch.distributed.destroy_process_group()
 
 
+@pytest.mark.slow
 def test_two_ranks_stay_in_sync_and_rank0_writes(tmp_path):
     mp.spawn(_worker, args=(2, _free_port(), str(tmp_path)), nprocs=2, join=True)
     a = torch.load(tmp_path / "rank0.pt", weights_only=True)

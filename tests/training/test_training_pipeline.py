@@ -71,6 +71,7 @@ def test_pairs_are_well_formed():
     torch.testing.assert_close(s.batch(2, (5, 1, 2)).search, s.batch(2, (5, 1, 2)).search)  # deterministic
 
 
+@pytest.mark.slow
 def test_a_few_steps_reduce_the_loss():
     sampler = PairSampler([WeightedSource("toy", _toy_videos())])
     tr = Trainer(_config(samples_per_epoch=4 * 12, explore_prob=0.0), sampler)
@@ -90,6 +91,7 @@ def test_a_few_steps_reduce_the_loss():
     assert after < 0.7 * before, (before, after)
 
 
+@pytest.mark.slow
 def test_resume_continues_bit_exactly(tmp_path):
     sampler = PairSampler([WeightedSource("toy", _toy_videos())])
     a = Trainer(_config(epochs=2), sampler)
@@ -108,6 +110,7 @@ def test_resume_continues_bit_exactly(tmp_path):
     assert (tmp_path / "b" / "checkpoint_ep0002.pth.tar").is_file()
 
 
+@pytest.mark.slow
 def test_trained_file_loads_in_the_tracker(tmp_path):
     tr = Trainer(_config(), PairSampler([WeightedSource("toy", _toy_videos())]))
     tr.run(tmp_path, progress=False)

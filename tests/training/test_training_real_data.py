@@ -231,6 +231,7 @@ def test_fine_tuning_starts_from_a_whole_sglatrack_checkpoint(tmp_path):
         assert torch.equal(v, dst.state_dict()[k]), k
 
 
+@pytest.mark.slow
 def test_training_in_chunks_continues_where_it_stopped(tmp_path):
     a = Trainer(_cfg(), _toy_sampler())
     a.run(tmp_path / "a", progress=False)
@@ -378,6 +379,7 @@ root = "{clips}"
         load_training_file(bad)
 
 
+@pytest.mark.slow
 def test_train_command_fits_the_selection_and_exports_the_fitted_weights(tmp_path, capsys):
     import json
 

@@ -27,6 +27,7 @@ def records(tmp_path_factory, scenario_files) -> tuple[Path, Path]:
     return rec, bare
 
 
+@pytest.mark.slow
 def test_offline_tuning_of_a_record(tmp_path, capsys, records):
     out = tmp_path / "out"
     assert main(["tune", "--records", str(records[0]), "--trials", "8", "--workers", "1", "--out", str(out)]) == 0
@@ -48,6 +49,7 @@ def test_offline_tuning_of_a_record(tmp_path, capsys, records):
     assert comparison["tuned"]["mean_score"] <= comparison["base"]["mean_score"] + 1e-9
 
 
+@pytest.mark.slow
 def test_records_without_truth_leave_the_truth_metrics_out(tmp_path, capsys, records):
     out = tmp_path / "out"
     assert main(["tune", "--records", str(records[1]), "--trials", "2", "--workers", "1", "--holdout", "none",

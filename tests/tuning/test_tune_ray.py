@@ -27,6 +27,7 @@ high = 3.0
 """
 
 
+@pytest.mark.slow
 def test_ray_local_mode_runs_trials_and_records_a_failed_one(tmp_path, capsys, scenario_files):
     out = tmp_path / "out"
     code = main(["tune", "--scenarios", str(scenario_files[0]), "--holdout", "none", "--trials", "3",

@@ -36,6 +36,7 @@ def poor_study(tmp_path_factory, scenario_files) -> Path:
     return out
 
 
+@pytest.mark.slow
 def test_a_small_study_from_poor_gains_finds_better_held_out_gains(poor_study):
     comparison = json.loads((poor_study / "comparison.json").read_text())
     assert comparison["flights"] == "held-out scenarios held"
@@ -49,6 +50,7 @@ def test_a_small_study_from_poor_gains_finds_better_held_out_gains(poor_study):
     assert "| held/ardupilot | base |" in text and "Mean score: base" in text
 
 
+@pytest.mark.slow
 def test_the_study_writes_its_outputs(poor_study):
     for name in ("study.db", "best_config.toml", "trials.csv", "history.png", "importance.png", "comparison.md",
                  "comparison.json", "summary.json"):
@@ -76,6 +78,7 @@ def test_the_best_configuration_is_the_base_with_the_best_values(poor_study):
     assert cfg.follow.distance_source == "ground_plane"  # from the base configuration
 
 
+@pytest.mark.slow
 def test_replay_flies_the_best_configuration(poor_study, scenario_files, tmp_path):
     out = tmp_path / "replay"
     assert main(["replay", "--scenario", str(scenario_files[1]), "--config", str(poor_study / "best_config.toml"),
@@ -85,6 +88,7 @@ def test_replay_flies_the_best_configuration(poor_study, scenario_files, tmp_pat
     assert header["control_config"]["yaw"]["pid"]["kp"] == pytest.approx(best.yaw.pid.kp)
 
 
+@pytest.mark.slow
 def test_run_accepts_the_best_configuration(poor_study, scenario_files, tmp_path):
     """The onboard command with the tuned file: a mocked ArduPilot already flying in GUIDED, image files as the
     camera, the target from --init-box; a complete record with the tuned gains in its header."""
@@ -113,6 +117,7 @@ def test_run_accepts_the_best_configuration(poor_study, scenario_files, tmp_path
     assert r.header["control_config"]["gimbal"]["pid"]["kp"] == pytest.approx(best.gimbal.pid.kp)
 
 
+@pytest.mark.slow
 def test_a_failing_replay_is_a_failed_trial_and_the_study_resumes(tmp_path, capsys, monkeypatch, scenario_files):
     """The second flight raises: that trial is FAILED with the reason, the others complete. Then a trial left
     running by an 'interrupted' run is marked failed and not counted, and re-running the command with more
@@ -155,6 +160,7 @@ def test_a_failing_replay_is_a_failed_trial_and_the_study_resumes(tmp_path, caps
     assert len(trial_rows(out)) == 5
 
 
+@pytest.mark.slow
 def test_resuming_with_other_settings_is_refused(tmp_path, capsys, scenario_files):
     out = tmp_path / "out"
     space = write(tmp_path / "space.toml", SMALL_SPACE)
@@ -166,6 +172,7 @@ def test_resuming_with_other_settings_is_refused(tmp_path, capsys, scenario_file
     assert "was started with other settings" in err and "setup.scenarios" in err and "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_a_clearly_bad_trial_is_pruned_early_in_its_flight(tmp_path, scenario_files):
     """Median pruning at the checkpoints: after the base configuration, gains of zero (the camera does not
     follow the target) are stopped before the end of the flight."""
@@ -197,6 +204,7 @@ def test_a_clearly_bad_trial_is_pruned_early_in_its_flight(tmp_path, scenario_fi
     assert bad.intermediate_values[step] > base.intermediate_values[step]
 
 
+@pytest.mark.slow
 def test_a_multi_objective_study_reports_its_pareto_front(tmp_path, capsys, scenario_files):
     out = tmp_path / "out"
     objective = write(tmp_path / "objective.toml", "[multi_objective]\nenabled = true\n"
