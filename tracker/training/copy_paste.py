@@ -120,8 +120,8 @@ class CopyPasteVideo:
 
     def frame(self, index: int) -> np.ndarray:
         fw, fh = self.cfg.frame_size_px
-        bx = int(round(self._bg0[0] + self._pan[0] * index))
-        by = int(round(self._bg0[1] + self._pan[1] * index))
+        bx = min(max(int(round(self._bg0[0] + self._pan[0] * index)), 0), self._bg.shape[1] - fw)
+        by = min(max(int(round(self._bg0[1] + self._pan[1] * index)), 0), self._bg.shape[0] - fh)
         out = self._bg[by:by + fh, bx:bx + fw].astype(np.float32)
         px, py, w, h = self._placement(index)
         patch = cv2.resize(self._patch, (w, h), interpolation=cv2.INTER_AREA if w < self._patch.shape[1]
