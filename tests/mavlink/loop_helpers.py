@@ -7,6 +7,8 @@ from typing import Any, Iterator, Optional
 import numpy as np
 
 from app.follow_loop import FollowLoop, LoopConfig
+from app.mavlink._pymavlink import mav
+from app.mavlink.config import CameraTrackingConfig
 from app.frame_sources import Frame
 from control.config import ControlConfig
 from control.follow import Follower
@@ -82,3 +84,16 @@ def run_until(loop: FollowLoop, frames: Iterator[Frame], replies: Optional[Repli
             return True
         time.sleep(period_s)
     return False
+
+
+def gcs_setup(harness: Any) -> tuple[Any, Any, Any]:
+    """A mocked ArduPilot flying in GUIDED with a second port, the app's link accepting ground station 255, and
+    that ground station connected to the second port and heard by the app's camera component."""
+    from mavlink_helpers import recv_type
+
+    mock, link = harness.flying("ardupilot", mock_kw={"n_ports": 2},
+                                link_kw={"camera_tracking": CameraTrackingConfig(gcs_system_ids=(255,))})
+    gcs = harness.gcs(mock.links[1].conn.port.getsockname()[1], sysid=255)
+    gcs.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    assert recv_type(gcs, "HEARTBEAT", 5.0, lambda m: m.get_srcComponent() == 100) is not None
+    return mock, link, gcs

@@ -8,24 +8,14 @@ import pytest
 import time
 
 from app.mavlink._pymavlink import mav
-from app.mavlink.config import CameraTrackingConfig
 
-from loop_helpers import Replies, mil_loop, run_until, scene_frames
+from loop_helpers import Replies, gcs_setup, mil_loop, run_until, scene_frames
 from mavlink_helpers import recv_type
-
-
-def _gcs_setup(harness):
-    mock, link = harness.flying("ardupilot", mock_kw={"n_ports": 2},
-                                link_kw={"camera_tracking": CameraTrackingConfig(gcs_system_ids=(255,))})
-    gcs = harness.gcs(mock.links[1].conn.port.getsockname()[1], sysid=255)
-    gcs.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-    assert recv_type(gcs, "HEARTBEAT", 5.0, lambda m: m.get_srcComponent() == 100) is not None
-    return mock, link, gcs
 
 
 @pytest.mark.slow
 def test_selection_ack_is_the_trackers_real_outcome(harness):
-    mock, link, gcs = _gcs_setup(harness)
+    mock, link, gcs = gcs_setup(harness)
     loop = mil_loop(link)
     frames = scene_frames()
     replies = Replies(gcs)
@@ -58,7 +48,7 @@ def test_selection_ack_is_the_trackers_real_outcome(harness):
 
 @pytest.mark.slow
 def test_selection_not_taken_without_frames_is_temporarily_rejected(harness):
-    mock, link, gcs = _gcs_setup(harness)
+    mock, link, gcs = gcs_setup(harness)
     loop = mil_loop(link)
     frames = scene_frames()
     loop.process(next(frames))

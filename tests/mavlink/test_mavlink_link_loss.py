@@ -14,10 +14,9 @@ import pytest
 import time
 
 from app.mavlink._pymavlink import mav
-from app.mavlink.config import CameraTrackingConfig
 
-from loop_helpers import Replies, mil_loop, run_until, scene_frames
-from mavlink_helpers import recv_type, wait_until
+from loop_helpers import Replies, gcs_setup, mil_loop, run_until, scene_frames
+from mavlink_helpers import wait_until
 
 CYCLE_S = 0.05
 
@@ -65,11 +64,7 @@ def _setpoints_after(link, t: float) -> int:
 
 @pytest.mark.slow
 def test_following_reengages_only_on_pilot_entry_or_gcs_command(harness):
-    mock, link = harness.flying("ardupilot", mock_kw={"n_ports": 2},
-                                link_kw={"camera_tracking": CameraTrackingConfig(gcs_system_ids=(255,))})
-    gcs = harness.gcs(mock.links[1].conn.port.getsockname()[1], sysid=255)
-    gcs.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-    assert recv_type(gcs, "HEARTBEAT", 5.0, lambda m: m.get_srcComponent() == 100) is not None
+    mock, link, gcs = gcs_setup(harness)
     loop = mil_loop(link)
     frames = scene_frames()
     assert loop.select_target(next(frames), (140, 100, 40, 40))

@@ -88,30 +88,32 @@ def fly_default_scenario(sitl: SitlProcess, out: Path, duration_s: float | None 
             "lost_episodes": m.lost_episodes.count}
 
 
+def assert_follows_the_default_scenario(sitl: SitlProcess, out: Path) -> None:
+    """Fly the default scenario against ``sitl``: the target stays in frame and following lasts to the end."""
+    m = fly_default_scenario(sitl, out)
+    print(m)
+    assert m["in_frame"] >= MIN_IN_FRAME, m
+    assert m["final_state"] == "following", m
+
+
+#: Why the fixed-camera flights still fail (issue 14, open work).
+FIXED_CAMERA_OPEN = pytest.mark.xfail(
+    reason="issue 14, open: with a camera fixed at -45 deg the vehicle's 15-20 deg nose-down tilt when it "
+           "accelerates moves the target by half the vertical field of view (measured 17-19 % in frame); needs a "
+           "fixed-camera control mode", strict=False)
+
+
 @pytest.mark.parametrize("ardupilot_sitl", [True], indirect=True, ids=["gimbal"])
 def test_ardupilot_with_servo_gimbal_keeps_the_target_in_frame(ardupilot_sitl: SitlProcess, tmp_path: Path) -> None:
     # Before: the gimbal pitch oscillated at +-40 deg/s, the target was lost after 2 s (in frame 7 %).
-    m = fly_default_scenario(ardupilot_sitl, tmp_path)
-    print(m)
-    assert m["in_frame"] >= MIN_IN_FRAME, m
-    assert m["final_state"] == "following", m
+    assert_follows_the_default_scenario(ardupilot_sitl, tmp_path)
 
 
-@pytest.mark.xfail(reason="issue 14, open: with a camera fixed at -45 deg the vehicle's 15-20 deg nose-down tilt "
-                          "when it accelerates moves the target by half the vertical field of view (measured 17-19 % "
-                          "in frame); needs a fixed-camera control mode", strict=False)
+@FIXED_CAMERA_OPEN
 def test_ardupilot_fixed_camera_keeps_the_target_in_frame(ardupilot_sitl: SitlProcess, tmp_path: Path) -> None:
-    m = fly_default_scenario(ardupilot_sitl, tmp_path)
-    print(m)
-    assert m["in_frame"] >= MIN_IN_FRAME, m
-    assert m["final_state"] == "following", m
+    assert_follows_the_default_scenario(ardupilot_sitl, tmp_path)
 
 
-@pytest.mark.xfail(reason="issue 14, open: with a camera fixed at -45 deg the vehicle's 15-20 deg nose-down tilt "
-                          "when it accelerates moves the target by half the vertical field of view (measured 17-19 % "
-                          "in frame); needs a fixed-camera control mode", strict=False)
+@FIXED_CAMERA_OPEN
 def test_px4_sih_fixed_camera_keeps_the_target_in_frame(px4_sitl: SitlProcess, tmp_path: Path) -> None:
-    m = fly_default_scenario(px4_sitl, tmp_path)
-    print(m)
-    assert m["in_frame"] >= MIN_IN_FRAME, m
-    assert m["final_state"] == "following", m
+    assert_follows_the_default_scenario(px4_sitl, tmp_path)
