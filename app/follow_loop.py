@@ -53,8 +53,9 @@ class LoopConfig:
         point_box_size_px: side of the box (pixels) made from a ground station's TRACK_POINT without radius.
         camera_timeout_s: no new frame for this long (seconds) = camera failure (follow aborts, vehicle brakes).
         offer_offboard: PX4: stream zero setpoints while tracking outside OFFBOARD so the pilot can switch.
-        fixed_camera_pitch_deg: camera pitch relative to the body (degrees, negative = down) assumed when the
-            vehicle reports no gimbal attitude (a fixed camera mount).
+
+    The camera mount (gimbal or fixed, and the fixed pitch) is the control configuration's ``camera`` table; a
+    vehicle that reports no gimbal is flown with the fixed mount.
     """
 
     prior_policy: str = "coasting_or_fast"
@@ -62,7 +63,6 @@ class LoopConfig:
     point_box_size_px: float = 64.0
     camera_timeout_s: float = 1.0
     offer_offboard: bool = True
-    fixed_camera_pitch_deg: float = -45.0
 
     def __post_init__(self) -> None:
         if self.prior_policy not in PRIOR_POLICIES:
@@ -113,14 +113,19 @@ class FollowLoop:
         self._gimbal_warned = False
         self._image_size: Optional[tuple[int, int]] = None  # (width, height) px of the last frame
         self.last_select_error: Optional[str] = None
+        if link is not None and not getattr(link.gimbal, "present", True) and not follower.fixed_camera:
+            log.warning("the vehicle reports no gimbal: following with a camera fixed at %.0f deg to the body "
+                        "(camera.fixed_pitch_deg)", follower.config.camera.fixed_pitch_deg)
+            follower.use_fixed_camera()
         if link is not None and link.cfg.camera_tracking.enabled:
             # ground-station selections are ACKed with the tracker's real outcome (see _gcs_events)
             link.camera_tracking.defer_selection_acks(self.config.camera_timeout_s + 0.5)
 
     # ------------------------------------------------------------------ inputs
     def _link_telemetry(self, camera_ok: bool) -> VehicleTelemetry:
+        camera = self.follower.config.camera
         return vehicle_telemetry(self.link.telemetry, self.link.follow_mode, self.link.heartbeat_overdue_s, camera_ok,
-                                 math.radians(self.config.fixed_camera_pitch_deg))
+                                 camera.fixed_pitch_rad, fixed_camera=self.follower.fixed_camera)
 
     def select_target(self, frame: Frame, box_xywh: tuple[float, float, float, float], source: str = "command line") -> bool:
         """Start tracking ``box_xywh`` (pixels) in ``frame``. Returns False (and reports ERROR) if rejected;

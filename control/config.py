@@ -70,6 +70,59 @@ class CameraConfig:
         0.0, "deg", "Vertical field of view; 0 derives it from hfov_deg and the image size (square pixels).",
         ge=0.0, lt=179.0,
     )
+    mount: str = param(
+        "gimbal", "-", "How the camera is carried: 'gimbal' (a gimbal the app points) or 'fixed' (fixed to the body "
+        "at fixed_pitch_deg: no gimbal commands, the vehicle's own tilt moves the view, and the framing guard bounds "
+        "the forward speed command). The app also flies 'fixed' when the vehicle reports no gimbal.",
+        choices=("gimbal", "fixed"),
+    )
+    fixed_pitch_deg: float = param(
+        -45.0, "deg", "Fixed mount: the camera's pitch relative to the body (negative = down). Mount it so that "
+        "the target is in view both at hover and at the cruise tilt (see docs/control.md, fixed camera).",
+        ge=-90.0, le=30.0,
+    )
+
+    @property
+    def fixed_pitch_rad(self) -> float:
+        return math.radians(self.fixed_pitch_deg)
+
+
+@dataclass
+class FramingConfig:
+    """Fixed camera: the forward speed command is bounded so that the tilt it makes keeps the target in frame.
+
+    A multirotor tilts to accelerate and to hold speed against drag; with a camera fixed to the body that tilt
+    moves the view. The guard predicts the nose-down tilt of a forward speed command ``v_sp`` at forward speed
+    ``v`` as ``atan((a + drag_per_s * v) / g)`` with ``a = (v_sp - v) / velocity_response_s`` and keeps it
+    within the tilt that moves the target's box to ``margin_deg`` inside the top or bottom image edge.
+    """
+
+    enabled: bool = param(True, "-", "Bound the forward speed command with a fixed camera (no effect with a gimbal).")
+    margin_deg: float = param(
+        4.0, "deg", "The predicted tilt may move the box's top (bottom) edge at most to this angle inside the top "
+        "(bottom) image edge.", ge=0.0, le=45.0,
+    )
+    velocity_response_s: float = param(
+        0.8, "s", "Response time of the autopilot's velocity loop: a speed command dv above the current speed asks "
+        "for about dv / this acceleration (measured per autopilot by `sglafollow calibrate-mock`).", gt=0.0, le=10.0,
+    )
+    drag_per_s: float = param(
+        0.45, "1/s", "Linear drag of the airframe: at steady forward speed v it holds a nose-down tilt of "
+        "atan(drag_per_s * v / g) (ArduPilot Copter SITL: 0.43, measured by `sglafollow calibrate-mock`).",
+        ge=0.0, le=5.0,
+    )
+    max_tilt_deg: float = param(
+        35.0, "deg", "The tilt the guard plans with is bounded to this either way (the autopilot's own angle limit).",
+        gt=1.0, le=80.0,
+    )
+
+    @property
+    def margin_rad(self) -> float:
+        return math.radians(self.margin_deg)
+
+    @property
+    def max_tilt_rad(self) -> float:
+        return math.radians(self.max_tilt_deg)
 
 
 class _AngularLoopRadians:
@@ -298,7 +351,8 @@ class ControlConfig:
     """Top level: one table per concern."""
 
     filter: FilterConfig = section(FilterConfig, "Box Kalman filter.")
-    camera: CameraConfig = section(CameraConfig, "Camera model.")
+    camera: CameraConfig = section(CameraConfig, "Camera model and mount.")
+    framing: FramingConfig = section(FramingConfig, "Fixed-camera framing guard (forward speed bounded by tilt).")
     yaw: YawConfig = section(YawConfig, "Vehicle yaw-rate loop.")
     gimbal: GimbalConfig = section(GimbalConfig, "Gimbal loop.")
     follow: FollowConfig = section(FollowConfig, "Follow distance loop (forward/lateral speed).")

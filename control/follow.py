@@ -26,11 +26,13 @@ from control.config_io import validate_config
 from control.controllers import (
     DistanceEstimator,
     GimbalController,
+    GimbalOutput,
     HeightController,
     SpeedController,
     TargetGeometry,
     YawRateController,
 )
+from control.framing import FramingBound, framing_bound
 from control.limits import SafetyLimits
 from control.motion_estimates import TargetMotion, TargetMotionEstimate, VehicleMotion
 from control.search import YawSearch
@@ -111,6 +113,22 @@ class Follower:
         self._last_bearing_rad = 0.0
         self._intrinsics_cache: tuple[tuple[int, int], CameraIntrinsics] | None = None
         self._pending: list[Transition] = []
+
+        #: The fixed-camera framing guard's bound of the last step (None: not active or not constraining).
+        self.last_framing: FramingBound | None = None
+        self._framing_prev_vx: float | None = None  # the guard's previous output (m/s); None after engaging
+
+    # ------------------------------------------------------------------ camera mount
+    @property
+    def fixed_camera(self) -> bool:
+        """True when the camera is fixed to the body (``camera.mount = "fixed"``): no gimbal commands, and the
+        forward speed is bounded by the framing guard."""
+        return self.config.camera.mount == "fixed"
+
+    def use_fixed_camera(self) -> None:
+        """Fly with a fixed camera at ``camera.fixed_pitch_deg`` from now on (the vehicle has no gimbal)."""
+        if not self.fixed_camera:
+            self.config = dataclasses.replace(self.config, camera=dataclasses.replace(self.config.camera, mount="fixed"))
 
     # ------------------------------------------------------------------ operator actions
     @property
@@ -297,6 +315,7 @@ class Follower:
         start = (forward, right, 0.0, yaw_rate) if self.engage_blend.enabled else (0.0, 0.0, 0.0, 0.0)
         self.engage_blend.engage(t_s, start)
         self._engage_distance_m = None
+        self._framing_prev_vx = None
         if self.speed_shapers is not None:
             self.speed_shapers[0].reset(start[0])
             self.speed_shapers[1].reset(start[1])
@@ -340,9 +359,12 @@ class Follower:
             # bumpless engagement: the follow distance moves from the engagement distance to the desired one
             desired = self._engage_distance_m + weight * (f.desired_distance_m - self._engage_distance_m)
         yaw_rate = self.yaw.update(geometry.bearing_body_rad, dt, scale, ff_yaw)
-        azimuth, elevation = self._gimbal_angles(geometry, telemetry, dt)
-        gimbal = self.gimbal.update(azimuth, elevation, telemetry.gimbal_pitch_rad,
-                                    telemetry.gimbal_yaw_rad, dt, scale * (weight if self.engage_blend.enabled else 1.0))
+        if self.fixed_camera:
+            gimbal = GimbalOutput(0.0, 0.0, telemetry.gimbal_pitch_rad, telemetry.gimbal_yaw_rad)
+        else:
+            azimuth, elevation = self._gimbal_angles(geometry, telemetry, dt)
+            gimbal = self.gimbal.update(azimuth, elevation, telemetry.gimbal_pitch_rad, telemetry.gimbal_yaw_rad, dt,
+                                        scale * (weight if self.engage_blend.enabled else 1.0))
         # While blending, the distance loop's own limit ramps with the weight (as the soft start's did), so its
         # integrator does not wind up on an output the blend holds back.
         vx, vy = self.speed.update(geometry, dt, scale * (weight if self.engage_blend.enabled else 1.0), ff_speed,
@@ -361,13 +383,43 @@ class Follower:
         if self.yaw_shaper is not None:
             yaw_rate = self.yaw_shaper.update(yaw_rate, dt)
             yaw_rate = self.yaw_shaper.bound(self.yaw.pid.output_limit * scale)
+        self.last_framing = None
+        if self.fixed_camera and self.config.framing.enabled:
+            vx, note = self._frame_guard(vx, box, cam, telemetry, self.speed.forward_pid.output_limit * scale)
+            if note:
+                reason += f" ({note})"
         if geometry.note:
             reason += f" ({geometry.note}; no forward speed)"
-        gimbal_mode = self.config.gimbal.mode if (self.config.gimbal.pitch_enabled or self.config.gimbal.yaw_enabled) else "none"
+        gimbal_mode = self._gimbal_mode()
         return FollowCommand(
             CommandMode.FOLLOW, vx, vy, vz, yaw_rate, gimbal_mode,
             gimbal.pitch_rate_rad_s, gimbal.yaw_rate_rad_s, gimbal.pitch_rad, gimbal.yaw_rad, reason,
         ), geometry
+
+    def _gimbal_mode(self) -> str:
+        """The gimbal command kind the controllers produce: ``none`` with a fixed camera or no gimbal axis."""
+        g = self.config.gimbal
+        return g.mode if (g.pitch_enabled or g.yaw_enabled) and not self.fixed_camera else "none"
+
+    def _frame_guard(self, vx: float, box: BoxXYWH, cam: CameraIntrinsics, telemetry: VehicleTelemetry,
+                     limit: float) -> tuple[float, str]:
+        """Fixed camera: ``vx`` (m/s) within the framing bound and the speed limit; a note when the bound acted."""
+        forward, _ = self.vehicle_motion.body_velocity_m_s(telemetry.yaw_rad)
+        bound = framing_bound(self.config.framing, box, cam, telemetry.pitch_rad, forward)
+        self.last_framing = bound
+        if bound is None:
+            self._framing_prev_vx = vx
+            return vx, ""
+        lo, hi = bound.min_m_s, bound.max_m_s
+        if self._framing_prev_vx is not None:
+            # Hold, never ratchet: an autopilot that flies a little below its command (PX4 against drag) would
+            # otherwise see its speed bound fall every frame with its measured speed.
+            lo, hi = min(lo, self._framing_prev_vx), max(hi, self._framing_prev_vx)
+        guarded = min(max(vx, lo, -limit), hi, limit)
+        self._framing_prev_vx = guarded
+        if abs(guarded - vx) < 0.05:
+            return guarded, ""
+        return guarded, f"framing: forward speed {vx:.1f} -> {guarded:.1f} m/s keeps the target in frame"
 
     def _gimbal_angles(self, geometry: TargetGeometry, telemetry: VehicleTelemetry, dt: float) -> tuple[float, float]:
         """The target's ``(azimuth, elevation)`` in the image (rad) for the gimbal loop: as measured, or with
@@ -402,7 +454,7 @@ class Follower:
         return self.engage_blend.blend(t_s, (vx, vy, vz, yaw_rate))
 
     def _hold(self, reason: str, telemetry: VehicleTelemetry | None, yaw_rate_rad_s: float = 0.0) -> FollowCommand:
-        gimbal = self.config.gimbal.pitch_enabled or self.config.gimbal.yaw_enabled
+        gimbal = self._gimbal_mode() != "none"
         if telemetry is None or not isinstance(telemetry, VehicleTelemetry) or telemetry.invalid_fields() or not gimbal:
             return FollowCommand.hold_command(reason, yaw_rate_rad_s=yaw_rate_rad_s)
         hold = FollowCommand.hold_command(reason, telemetry.gimbal_pitch_rad, telemetry.gimbal_yaw_rad, yaw_rate_rad_s)

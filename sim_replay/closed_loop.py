@@ -37,10 +37,11 @@ from app.mavlink.config import DEFAULT_STREAM_RATES_HZ
 from app.mavlink.errors import LinkError
 from app.mavlink.link import AutopilotLink
 from app.mavlink.modes import AutopilotKind
-from control.config import ControlConfig
+from control.config import CameraConfig, ControlConfig
 from control.config_io import config_to_dict
 from control.follow import Follower
 from sim_replay.mock_autopilot import MockAutopilot, MockConfig
+from sim_replay.mock_autopilot.config import GimbalModelConfig
 from sim_replay.synthetic.camera import CameraPose, SyntheticCamera
 from sim_replay.synthetic.paths import PathMotion
 from sim_replay.synthetic.scenario import Scenario
@@ -71,6 +72,8 @@ class FlightOptions:
             frame's record line is written (a tuner scores the flight so far at checkpoints); an exception it
             raises ends the flight (shut down as at the end of the scenario) and propagates to the caller.
         target_system: MAVLink system id of the vehicle (``connect``; PX4 SITL instance N has N + 1).
+        mock_gimbal: the mock's gimbal protocol: ``v2``, ``legacy`` or ``none`` (a vehicle without a gimbal: the
+            camera is fixed to the body at the control configuration's ``camera.fixed_pitch_deg``).
     """
 
     personality: str = "ardupilot"
@@ -88,6 +91,7 @@ class FlightOptions:
     loop: LoopConfig = field(default_factory=LoopConfig)
     on_frame: Optional[Callable[[int, int], None]] = None
     target_system: int = 1
+    mock_gimbal: str = "v2"
 
 
 @dataclass
@@ -208,7 +212,8 @@ def fly(scenario: Scenario, tracker: Tracker, tracker_name: str, control: Contro
         if options.connect is None:
             port = free_udp_port()
             mock = MockAutopilot(MockConfig(personality=options.personality, listen=(f"udpin:127.0.0.1:{port}",),
-                                            speedup=options.speedup)).start()
+                                            speedup=options.speedup,
+                                            gimbal=GimbalModelConfig(protocol=options.mock_gimbal))).start()
             url = f"udpout:127.0.0.1:{port}"
         else:
             url = options.connect
@@ -273,10 +278,14 @@ def _retry(action: Callable[[], Any], timeout_s: float, what: str) -> None:
             time.sleep(1.0)
 
 
-def _pose_from_mock(mock: MockAutopilot, placement: _Placement) -> tuple[CameraPose, float]:
-    """Camera pose from the mock's true state, and the vehicle's true horizontal speed (m/s)."""
+def _pose_from_mock(mock: MockAutopilot, placement: _Placement, camera: CameraConfig) -> tuple[CameraPose, float]:
+    """Camera pose from the mock's true state, and the vehicle's true horizontal speed (m/s). Without a gimbal
+    (``gimbal.protocol = "none"``) or with ``camera.mount = "fixed"`` the camera is fixed to the body at
+    ``camera.fixed_pitch_deg``."""
     _, _, st = mock.snapshot()
     gp, gy = mock.gimbal_attitude()
+    if mock.cfg.gimbal.protocol == "none" or camera.mount == "fixed":
+        gp, gy = camera.fixed_pitch_rad, 0.0
     n, e = placement.to_world(st.position_ned_m[0], st.position_ned_m[1])
     # The camera model the app uses: body attitude then body-relative gimbal angles (what the mock reports).
     pose = CameraPose(n, e, max(0.1, -st.position_ned_m[2]), st.yaw_rad + placement.yaw0, gp, roll_rad=st.roll_rad,
@@ -284,13 +293,13 @@ def _pose_from_mock(mock: MockAutopilot, placement: _Placement) -> tuple[CameraP
     return pose, math.hypot(st.velocity_ned_m_s[0], st.velocity_ned_m_s[1])
 
 
-def _pose_from_link(link: AutopilotLink, placement: _Placement, fixed_camera_pitch_deg: float) -> CameraPose:
+def _pose_from_link(link: AutopilotLink, placement: _Placement, camera: CameraConfig) -> CameraPose:
     """Camera pose from what the real autopilot reports (nothing from the harness's own state).
 
     With a v2 gimbal: the attitude of GIMBAL_DEVICE_ATTITUDE_STATUS as decoded per its flags (pitch relative
     to the horizon, yaw relative to the heading), i.e. a stabilised camera. With a legacy mount: MOUNT_STATUS
-    angles, stabilised. Without a gimbal: a camera fixed to the body at ``fixed_camera_pitch_deg`` that tilts
-    with the vehicle's reported roll and pitch.
+    angles, stabilised. Without a gimbal, or with ``camera.mount = "fixed"``: a camera fixed to the body at
+    ``camera.fixed_pitch_deg`` that tilts with the vehicle's reported roll and pitch.
     """
     t = link.telemetry
     pos = t.position_ned_m or (0.0, 0.0, -(t.relative_alt_m or 10.0))
@@ -298,14 +307,14 @@ def _pose_from_link(link: AutopilotLink, placement: _Placement, fixed_camera_pit
     height = max(0.1, t.relative_alt_m if t.relative_alt_m is not None else -pos[2])
     yaw = (t.yaw_rad or 0.0) + placement.yaw0
     rate = t.yaw_rate_rad_s or 0.0
-    if not link.gimbal.present:
-        return CameraPose(n, e, height, yaw, math.radians(fixed_camera_pitch_deg), roll_rad=t.roll_rad or 0.0,
+    if not link.gimbal.present or camera.mount == "fixed":
+        return CameraPose(n, e, height, yaw, camera.fixed_pitch_rad, roll_rad=t.roll_rad or 0.0,
                           pitch_rad=t.pitch_rad or 0.0, stabilised=False, yaw_rate_rad_s=rate)
     if t.gimbal_source == "v2" and t.gimbal_pitch_horizon_rad is not None:
         return CameraPose(n, e, height, yaw, t.gimbal_pitch_horizon_rad, gimbal_yaw_rad=t.gimbal_yaw_heading_rad or 0.0,
                           stabilised=True, yaw_rate_rad_s=rate)
     return CameraPose(n, e, height, yaw, t.gimbal_pitch_rad if t.gimbal_pitch_rad is not None
-                      else math.radians(fixed_camera_pitch_deg), gimbal_yaw_rad=t.gimbal_yaw_rad or 0.0,
+                      else camera.fixed_pitch_rad, gimbal_yaw_rad=t.gimbal_yaw_rad or 0.0,
                       stabilised=True, yaw_rate_rad_s=rate)
 
 
@@ -327,7 +336,7 @@ def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement
     loop = FollowLoop(tracker, Follower(control), link=link, config=options.loop, recorder=recorder, video=video)
     desired = control.follow.desired_distance_m
     if mock is None:
-        _warm_up(tracker, camera, _pose_from_link(link, placement, options.loop.fixed_camera_pitch_deg))
+        _warm_up(tracker, camera, _pose_from_link(link, placement, control.camera))
     t0_sim = mock.sim_time_s if mock is not None else 0.0
     t0_wall = time.monotonic()
     states: list[str] = []
@@ -352,9 +361,9 @@ def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement
                     time.sleep(lag)
             _inject(k, t_s, fps, options, mock, link, events, recorder)
             if mock is not None:
-                pose, speed = _pose_from_mock(mock, placement)
+                pose, speed = _pose_from_mock(mock, placement, control.camera)
             else:
-                pose = _pose_from_link(link, placement, options.loop.fixed_camera_pitch_deg)
+                pose = _pose_from_link(link, placement, control.camera)
                 v = link.telemetry.velocity_ned_m_s
                 speed = math.hypot(v[0], v[1]) if v else math.nan
             stalled = (options.camera_stall_from_s is not None and t_s >= options.camera_stall_from_s

@@ -72,10 +72,15 @@ def _tracker():
     return build_tracker(spec), spec.name
 
 
-def fly_default_scenario(sitl: SitlProcess, out: Path, duration_s: float | None = None) -> dict[str, object]:
-    """``replay --connect`` of the default scenario against ``sitl``; the flight's metrics as a dict."""
+#: The fixed-camera configurations (mount pitch for the airframe's cruise tilt, framing guard calibrated to it).
+TUNING = Path(__file__).resolve().parents[2] / "docs" / "tuning"
+
+
+def fly_default_scenario(sitl: SitlProcess, out: Path, duration_s: float | None = None,
+                         config: Path | None = None) -> dict[str, object]:
+    """``replay --connect [--config config]`` of the default scenario against ``sitl``; the metrics as a dict."""
     scenario = load_scenario("default")
-    control = control_for_scenario(simulation_base_config(None), scenario)
+    control = control_for_scenario(simulation_base_config(str(config) if config else None), scenario)
     tracker, name = _tracker()
     record = out / "record.jsonl"
     result = fly(scenario, tracker, name, control,
@@ -88,19 +93,12 @@ def fly_default_scenario(sitl: SitlProcess, out: Path, duration_s: float | None 
             "lost_episodes": m.lost_episodes.count}
 
 
-def assert_follows_the_default_scenario(sitl: SitlProcess, out: Path) -> None:
+def assert_follows_the_default_scenario(sitl: SitlProcess, out: Path, config: Path | None = None) -> None:
     """Fly the default scenario against ``sitl``: the target stays in frame and following lasts to the end."""
-    m = fly_default_scenario(sitl, out)
+    m = fly_default_scenario(sitl, out, config=config)
     print(m)
     assert m["in_frame"] >= MIN_IN_FRAME, m
     assert m["final_state"] == "following", m
-
-
-#: Why the fixed-camera flights still fail (issue 14, open work).
-FIXED_CAMERA_OPEN = pytest.mark.xfail(
-    reason="issue 14, open: with a camera fixed at -45 deg the vehicle's 15-20 deg nose-down tilt when it "
-           "accelerates moves the target by half the vertical field of view (measured 17-19 % in frame); needs a "
-           "fixed-camera control mode", strict=False)
 
 
 @pytest.mark.parametrize("ardupilot_sitl", [True], indirect=True, ids=["gimbal"])
@@ -109,11 +107,12 @@ def test_ardupilot_with_servo_gimbal_keeps_the_target_in_frame(ardupilot_sitl: S
     assert_follows_the_default_scenario(ardupilot_sitl, tmp_path)
 
 
-@FIXED_CAMERA_OPEN
 def test_ardupilot_fixed_camera_keeps_the_target_in_frame(ardupilot_sitl: SitlProcess, tmp_path: Path) -> None:
-    assert_follows_the_default_scenario(ardupilot_sitl, tmp_path)
+    # Before: 17-30 % in frame: the camera fixed at -45 deg looked 12-23 deg further down whenever the vehicle
+    # accelerated or cruised (ArduPilot SITL holds 12 deg of tilt at 5 m/s), the target left the top of the image.
+    assert_follows_the_default_scenario(ardupilot_sitl, tmp_path, TUNING / "fixed_camera.toml")
 
 
-@FIXED_CAMERA_OPEN
 def test_px4_sih_fixed_camera_keeps_the_target_in_frame(px4_sitl: SitlProcess, tmp_path: Path) -> None:
-    assert_follows_the_default_scenario(px4_sitl, tmp_path)
+    # Before: 17 % in frame (the SIH quadrotor holds 24 deg of tilt at 4.5 m/s).
+    assert_follows_the_default_scenario(px4_sitl, tmp_path, TUNING / "fixed_camera_px4_sih.toml")
