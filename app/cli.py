@@ -36,6 +36,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "app.commands.report",
     "app.commands.tune",
     "app.commands.fly_matrix",
+    "app.commands.calibrate_mock",
 )
 
 

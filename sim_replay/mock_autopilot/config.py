@@ -31,6 +31,9 @@ class DynamicsConfig:
     """Multirotor model: first-order velocity tracking with time constant and acceleration limit."""
 
     velocity_time_constant_s: float = 0.5
+    #: Time constant of the vertical velocity response (s): multirotors climb and stop climbing faster than they
+    #: change horizontal speed (no tilt needed); ArduPilot SITL stops a take-off within 0.1 m of its height.
+    vertical_velocity_time_constant_s: float = 0.5
     max_horizontal_accel_m_s2: float = 4.0
     max_vertical_accel_m_s2: float = 3.0
     yaw_rate_time_constant_s: float = 0.2
@@ -40,6 +43,24 @@ class DynamicsConfig:
     takeoff_speed_m_s: float = 1.5
     land_speed_m_s: float = 0.7
     default_takeoff_alt_m: float = 2.5
+    #: Linear drag (1/s): at steady horizontal speed v the airframe holds a tilt of atan(drag_per_s * v / g)
+    #: against it (reported attitude only; the velocity response is the first-order model above).
+    drag_per_s: float = 0.0
+
+
+#: Dynamics that reproduce each autopilot's SITL build, measured by ``sglafollow calibrate-mock``
+#: (docs/mock_calibration.md): ArduPilot Copter 4.7 SITL (quad) and PX4 SITL with the SIH quadrotor.
+CALIBRATED_DYNAMICS: dict[str, dict[str, float]] = {
+    "ardupilot": {"velocity_time_constant_s": 1.3, "max_horizontal_accel_m_s2": 3.5, "drag_per_s": 0.40,
+                  "yaw_rate_time_constant_s": 0.3},
+    "px4": {"velocity_time_constant_s": 1.0, "max_horizontal_accel_m_s2": 5.0, "drag_per_s": 0.98,
+            "yaw_rate_time_constant_s": 0.45},
+}
+
+
+def calibrated_dynamics(personality: str) -> "DynamicsConfig":
+    """The :class:`DynamicsConfig` calibrated to ``personality``'s SITL (see :data:`CALIBRATED_DYNAMICS`)."""
+    return DynamicsConfig(**CALIBRATED_DYNAMICS[personality])
 
 
 @dataclass
@@ -89,15 +110,21 @@ class MockConfig:
     start_armed_in_air_alt_m: float | None = None
     start_mode: str | None = None
     require_gps_to_arm: bool = True
+    #: An RC transmitter or joystick is connected (PX4: the offboard-loss failsafe may enter a manual position
+    #: mode only then; without it, like a SITL with no RC, it returns home).
+    manual_control: bool = False
     signing_key: bytes | None = None
     accept_unsigned: bool = False
-    dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
+    #: The multirotor model; ``None``: the dynamics calibrated to the personality's SITL.
+    dynamics: DynamicsConfig | None = None
     gimbal: GimbalModelConfig = field(default_factory=GimbalModelConfig)
     faults: FaultConfig = field(default_factory=FaultConfig)
 
     def __post_init__(self) -> None:
         if self.personality not in PERSONALITIES:
             raise UserError(f"mock autopilot: personality {self.personality!r} must be one of {PERSONALITIES}")
+        if self.dynamics is None:
+            self.dynamics = calibrated_dynamics(self.personality)
         if isinstance(self.listen, str):
             self.listen = (self.listen,)
         if not self.listen:

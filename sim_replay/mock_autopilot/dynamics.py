@@ -75,7 +75,9 @@ class MultirotorModel:
         if not armed:
             tv = [0.0, 0.0, max(tv[2], 0.0)]
         tau = max(c.velocity_time_constant_s, dt)
-        an, ae, ad = ((tv[i] - v[i]) / tau for i in range(3))
+        tau_v = max(c.vertical_velocity_time_constant_s, dt)
+        an, ae = ((tv[i] - v[i]) / tau for i in range(2))
+        ad = (tv[2] - v[2]) / tau_v
         ah = math.hypot(an, ae)
         if ah > c.max_horizontal_accel_m_s2:
             an, ae = an * c.max_horizontal_accel_m_s2 / ah, ae * c.max_horizontal_accel_m_s2 / ah
@@ -100,7 +102,8 @@ class MultirotorModel:
             v[0] = v[1] = 0.0
             s.yaw_rate_rad_s = 0.0
             an = ae = 0.0
-        fwd, right = ned_to_body_xy(an, ae, s.yaw_rad)
+        # tilt = the thrust direction that gives the acceleration plus the drag at the current velocity
+        fwd, right = ned_to_body_xy(an + c.drag_per_s * v[0], ae + c.drag_per_s * v[1], s.yaw_rad)
         s.pitch_rad = -math.atan2(fwd, GRAVITY_M_S2)
         s.roll_rad = math.atan2(right, GRAVITY_M_S2)
 

@@ -16,6 +16,7 @@ HOLD = "hold"            # hold position (zero velocity target, pilot sticks cen
 EXTERNAL = "external"    # velocity setpoints from a companion computer (GUIDED / OFFBOARD)
 LAND = "land"
 TAKEOFF = "takeoff"
+RTL = "rtl"              # return to home horizontally, then land
 
 
 @dataclass(frozen=True)
@@ -84,7 +85,7 @@ ARDUPILOT = Personality(
     land_mode="LAND",
     takeoff_mode=None,
     simulated_modes={"STABILIZE": HOLD, "ALT_HOLD": HOLD, "LOITER": HOLD, "POSHOLD": HOLD, "BRAKE": HOLD,
-                     "GUIDED": EXTERNAL, "LAND": LAND},
+                     "GUIDED": EXTERNAL, "LAND": LAND, "RTL": RTL},
     body_frames=(mav.MAV_FRAME_BODY_NED, mav.MAV_FRAME_BODY_OFFSET_NED),
     local_frames=(mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_LOCAL_OFFSET_NED),
     flight_sw_version=_version(4, 5, 7),
@@ -102,7 +103,7 @@ PX4 = Personality(
     land_mode="LAND",
     takeoff_mode="TAKEOFF",
     simulated_modes={"MANUAL": HOLD, "STABILIZED": HOLD, "ALTCTL": HOLD, "POSCTL": HOLD, "HOLD": HOLD,
-                     "OFFBOARD": EXTERNAL, "TAKEOFF": TAKEOFF, "LAND": LAND},
+                     "OFFBOARD": EXTERNAL, "TAKEOFF": TAKEOFF, "LAND": LAND, "RTL": RTL},
     body_frames=(mav.MAV_FRAME_BODY_NED,),
     local_frames=(mav.MAV_FRAME_LOCAL_NED,),
     flight_sw_version=_version(1, 15, 4),
@@ -114,6 +115,9 @@ PX4 = Personality(
 
 #: PX4 COM_OBL_RC_ACT values the mock simulates -> mode entered when offboard setpoints are lost.
 PX4_OBL_ACTIONS: dict[int, str] = {0: "POSCTL", 1: "ALTCTL", 2: "MANUAL", 4: "LAND", 5: "HOLD"}
+#: PX4 modes that need manual control (RC or a joystick): without it PX4's mode fallback turns a failsafe into
+#: them into Return (RTL; PX4 failsafe framework, measured on PX4 SITL SIH: offboard loss -> RTL).
+PX4_MANUAL_MODES = ("POSCTL", "ALTCTL", "MANUAL", "STABILIZED")
 
 
 def personality(name: str) -> Personality:

@@ -23,7 +23,8 @@ from app.mavlink.modes import PX4_MAIN_AUTO, AutopilotKind
 from control.camera_model import ned_from_body, rot_y, rot_z
 from sim_replay.mock_autopilot.config import MockConfig
 from sim_replay.mock_autopilot.dynamics import GimbalModel, MultirotorModel, VehicleState
-from sim_replay.mock_autopilot.personality import (EXTERNAL, LAND, PX4_OBL_ACTIONS, TAKEOFF, decode_param,
+from sim_replay.mock_autopilot.personality import (EXTERNAL, LAND, PX4_MANUAL_MODES, PX4_OBL_ACTIONS, RTL,
+                                                   TAKEOFF, decode_param,
                                                    encode_param, personality)
 from sim_replay.mock_autopilot.transport import FaultInjector, MockLink
 from sim_replay.mock_autopilot.validation import (MAX_TAKEOFF_ALT_M, MIN_MESSAGE_INTERVAL_S, as_int, finite,
@@ -291,6 +292,8 @@ class MockAutopilot:
         if self.p.kind is AutopilotKind.PX4 and self.mode == "OFFBOARD":
             if self._offboard_last is None or now - self._offboard_last > self._param("COM_OF_LOSS_T"):
                 action = PX4_OBL_ACTIONS.get(int(self._param("COM_OBL_RC_ACT")), "HOLD")
+                if action in PX4_MANUAL_MODES and not self.cfg.manual_control:
+                    action = "RTL"  # PX4's mode fallback: no manual control to fly the position mode
                 self._statustext("Failsafe: offboard control lost", mav.MAV_SEVERITY_WARNING)
                 self._set_mode(action, source="failsafe")
                 b = self._behaviour()
@@ -306,7 +309,18 @@ class MockAutopilot:
             vel = (0.0, 0.0, -self._takeoff_climb_m_s())
         elif b == LAND:
             vel = (0.0, 0.0, self.model.cfg.land_speed_m_s)
+        elif b == RTL:
+            vel = self._rtl_velocity()
         self.model.set_target(vel, yaw_rate)
+
+    def _rtl_velocity(self) -> tuple[float, float, float]:
+        """Return: fly to home horizontally (at most 5 m/s, slowing within 10 m), then land (NED, m/s)."""
+        n, e, _ = self.model.state.position_ned_m
+        d = math.hypot(n, e)
+        if d < 1.0:
+            return (0.0, 0.0, self.model.cfg.land_speed_m_s)
+        speed = min(5.0, 0.5 * d)
+        return (-n / d * speed, -e / d * speed, 0.0)
 
     def _takeoff_climb_m_s(self) -> float:
         remaining = (self._takeoff_alt_m or 0.0) - self.model.state.altitude_m
@@ -397,9 +411,12 @@ class MockAutopilot:
         return mav.MAV_RESULT_ACCEPTED
 
     def _cmd_takeoff(self, p: list[float], msg: Any, link: MockLink) -> int:
-        if not self.armed:
-            return mav.MAV_RESULT_FAILED if self.p.kind is AutopilotKind.ARDUPILOT else mav.MAV_RESULT_DENIED
-        if not self.model.state.on_ground:
+        px4 = self.p.kind is AutopilotKind.PX4
+        # PX4 takes NAV_TAKEOFF as a mode intention (Takeoff), armed or not: arming in Takeoff mode then takes off
+        # (Commander.cpp; measured on PX4 SITL). ArduPilot refuses a take-off while disarmed.
+        if not self.armed and not px4:
+            return mav.MAV_RESULT_FAILED
+        if not self.model.state.on_ground and not (px4 and self.mode == "TAKEOFF"):
             return mav.MAV_RESULT_FAILED
         dflt = self._param("MIS_TAKEOFF_ALT") if self.p.kind is AutopilotKind.PX4 else self.model.cfg.default_takeoff_alt_m
         if self.p.kind is AutopilotKind.ARDUPILOT:

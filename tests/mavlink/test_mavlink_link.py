@@ -188,10 +188,12 @@ def test_link_cut_is_noticed_and_commanding_stops(harness, personality):
     assert noticed_after < 1.0 + 0.6  # link_timeout_s plus at most a heartbeat period of slack
     assert "link lost" in link.can_command.reason
     assert any(e.kind == "aborted" and "link lost" in e.reason for e in list(link.events.queue))
-    # the vehicle stops on its own: ArduPilot after GUID_TIMEOUT, PX4 leaves OFFBOARD after COM_OF_LOSS_T
-    wait_until(lambda: math.hypot(*mock.snapshot()[2].velocity_ned_m_s[:2]) < 0.2, 10, "vehicle to stop")
+    # the vehicle acts on its own: ArduPilot stops after GUID_TIMEOUT; PX4 leaves OFFBOARD after COM_OF_LOSS_T
+    # and, without RC (as this vehicle and a SITL), returns home (measured on PX4 SITL SIH)
     if personality == "px4":
-        assert mock.snapshot()[0] == "POSCTL"
+        wait_until(lambda: mock.snapshot()[0] == "RTL", 10, "PX4's offboard-loss failsafe")
+    else:
+        wait_until(lambda: math.hypot(*mock.snapshot()[2].velocity_ned_m_s[:2]) < 0.2, 10, "vehicle to stop")
     mock.restore_link()
     wait_until(lambda: link.link_alive, 5, "link restored")
     assert not link.can_command.ok  # still latched until start_following()

@@ -68,8 +68,12 @@ def test_ardupilot_brakes_after_guid_timeout(harness):
 
 
 @pytest.mark.slow
-def test_px4_refuses_offboard_without_stream_and_fails_safe(harness):
-    mock, ports = harness.mock("px4")
+@pytest.mark.parametrize("manual_control, failsafe_mode", [(True, "POSCTL"), (False, "RTL")],
+                         ids=["with-rc", "no-rc"])
+def test_px4_refuses_offboard_without_stream_and_fails_safe(harness, manual_control, failsafe_mode):
+    # COM_OBL_RC_ACT 0 (position mode) needs manual control; without RC (as in a SITL) PX4 falls back to Return
+    # (measured on PX4 SITL SIH: offboard loss -> RTL).
+    mock, ports = harness.mock("px4", manual_control=manual_control)
     link = harness.link(ports[0])
     link.simulation.arm()
     link.simulation.takeoff(4.0)
@@ -83,10 +87,12 @@ def test_px4_refuses_offboard_without_stream_and_fails_safe(harness):
         time.sleep(0.03)
     link.simulation.set_mode("OFFBOARD")
     assert mock.snapshot()[0] == "OFFBOARD"
-    wait_until(lambda: mock.snapshot()[0] == "POSCTL", 5, "COM_OF_LOSS_T failsafe")
+    wait_until(lambda: mock.snapshot()[0] == failsafe_mode, 5, "COM_OF_LOSS_T failsafe")
     t_last = mock.setpoints_since(0.0)[-1].sim_time_s
-    t_failsafe = next(t for t, text in mock.events if "OFFBOARD -> POSCTL (failsafe)" in text)
+    t_failsafe = next(t for t, text in mock.events if f"OFFBOARD -> {failsafe_mode} (failsafe)" in text)
     assert t_failsafe - t_last >= 1.0
+    if failsafe_mode == "RTL":  # back over home, then down
+        wait_until(lambda: mock.snapshot()[2].on_ground, 60, "the return to land")
 
 
 @pytest.mark.slow

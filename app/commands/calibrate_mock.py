@@ -1,0 +1,119 @@
+"""``sglafollow calibrate-mock``: fly the same command sequence on a real autopilot (a SITL) and on the mocked
+autopilot of the same kind, and print how their responses compare.
+
+    sglafollow calibrate-mock --connect tcp:127.0.0.1:5760 --out results/calibration/ardupilot
+    sglafollow calibrate-mock --connect udpin:127.0.0.1:14540 --out results/calibration/px4
+
+SIMULATION ONLY: it arms the vehicle behind --connect and takes off (a SITL standing on the ground, ready to
+arm). The sequence (take-off, forward velocity and yaw-rate steps, a gimbal step when there is a gimbal,
+setpoint loss at speed, a refused take-off while disarmed) is :mod:`sim_replay.calibration`. The mock is flown
+with the same gimbal presence as the vehicle. Writes ``calibration.json`` (both measurements, the comparison and
+the mock / framing keys that reproduce the real vehicle) and ``calibration.md`` (the table) to ``--out``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("calibrate-mock", help="compare the mocked autopilot with a SITL on one command sequence",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--connect", required=True, metavar="URL",
+                   help="pymavlink URL of the SITL (ArduPilot: tcp:127.0.0.1:5760; PX4: udpin:127.0.0.1:14540)")
+    p.add_argument("--target-system", type=int, default=1, metavar="ID",
+                   help="MAVLink system id of the vehicle (PX4 instance N has N + 1; default 1)")
+    p.add_argument("--out", metavar="DIR", default="results/calibration", help="output folder")
+    p.add_argument("--no-mock", action="store_true", help="measure only the vehicle behind --connect")
+    p.add_argument("--mock-only", metavar="PERSONALITY", choices=("ardupilot", "px4"),
+                   help="measure only the mock of this personality (no --connect vehicle is flown)")
+    p.set_defaults(func=run)
+
+
+def _link(url: str, target_system: int):
+    from app.commands.control_options import simulation_base_config
+    from app.errors import UserError
+    from app.link_setup import link_config_for
+    from app.mavlink.errors import LinkError
+    from app.mavlink.link import AutopilotLink
+    from sim_replay.closed_loop import REPLAY_STREAM_RATES_HZ
+
+    control = simulation_base_config(None)
+    # No brake on a missing setpoint (the loss step measures what the autopilot does on its own).
+    cfg = link_config_for(url, control, stream_rates_hz=dict(REPLAY_STREAM_RATES_HZ), setpoint_timeout_s=120.0,
+                          discovery_timeout_s=30.0, link_timeout_s=3.0, target_system=target_system)
+    try:
+        return AutopilotLink.connect(url, cfg)
+    except LinkError as exc:
+        raise UserError(f"cannot connect to the vehicle at {url}: {exc}") from None
+
+
+def _measure(url: str, target_system: int, label: str):
+    from app.errors import UserError
+    from app.mavlink.errors import LinkError
+    from sim_replay.calibration import measure
+
+    link = _link(url, target_system)
+    try:
+        gimbal = link.gimbal.present
+        m = measure(link, log=lambda s: print(f"  {label}: {s}", file=sys.stderr, flush=True))
+    except LinkError as exc:
+        raise UserError(f"calibration on {label} ({url}) failed: {exc}") from None
+    finally:
+        link.close()
+    return m, gimbal
+
+
+def _measure_mock(personality: str, gimbal: bool):
+    from sim_replay.closed_loop import free_udp_port
+    from sim_replay.mock_autopilot import GimbalModelConfig, MockAutopilot, MockConfig
+
+    port = free_udp_port()
+    mock = MockAutopilot(MockConfig(personality=personality, listen=(f"udpin:127.0.0.1:{port}",), speedup=1.0,
+                                    gimbal=GimbalModelConfig(protocol="v2" if gimbal else "none"))).start()
+    try:
+        return _measure(f"udpout:127.0.0.1:{port}", 1, f"mock {personality}")[0]
+    finally:
+        mock.stop()
+
+
+def run(args: argparse.Namespace) -> int:
+    from app.errors import UserError
+    from app.output_paths import check_output_dir
+    from sim_replay.calibration import compare, format_table, mock_dynamics_from
+
+    out = check_output_dir(Path(args.out), "--out")
+    out.mkdir(parents=True, exist_ok=True)
+    if args.target_system < 1 or args.target_system > 255:
+        raise UserError(f"--target-system {args.target_system}: must be 1..255")
+    result: dict = {"connect": None if args.mock_only else args.connect}
+    real = mock = None
+    if args.mock_only:
+        mock = _measure_mock(args.mock_only, gimbal=True)
+    else:
+        real, gimbal = _measure(args.connect, args.target_system, "vehicle")
+        result["vehicle"] = real.to_dict()
+        result["suggested_keys"] = mock_dynamics_from(real)
+        if not args.no_mock:
+            mock = _measure_mock(real.autopilot, gimbal)
+    if mock is not None:
+        result["mock"] = mock.to_dict()
+    text = ""
+    if real is not None and mock is not None:
+        rows = compare(mock, real)
+        result["comparison"] = [r.__dict__ for r in rows]
+        text = format_table(rows, "mock", f"{real.autopilot} SITL")
+        agree = sum(1 for r in rows if r.agrees)
+        measured = sum(1 for r in rows if r.agrees is not None)
+        text += f"\n\n{agree} of {measured} measured quantities agree."
+    else:
+        one = real or mock
+        text = "\n".join(f"- {k}: {v}" for k, v in one.to_dict().items())
+    if real is not None:
+        text += "\n\nKeys that reproduce the vehicle: " + ", ".join(f"{k} = {v}" for k, v in result["suggested_keys"].items())
+    (out / "calibration.json").write_text(json.dumps(result, indent=2, default=str) + "\n")
+    (out / "calibration.md").write_text(text + "\n")
+    print(text)
+    return 0

@@ -1,0 +1,303 @@
+"""Calibrate the mocked autopilot against a real one: the same command sequence to both, responses compared.
+
+:func:`measure` flies one sequence through the product's own link (:class:`app.mavlink.link.AutopilotLink`) on
+a vehicle standing on the ground, in real time, and measures (units in the names):
+
+1. refusal: a take-off while disarmed (both autopilots refuse it);
+2. take-off to ``height_m``: time to 90 % of the height, overshoot;
+3. a forward body-velocity step to ``step_speed_m_s``: 63 % rise time, steady speed, steady nose-down tilt (the
+   airframe's drag: ``drag_per_s = g tan(tilt) / v``), peak tilt; then the step back to 0: time to stop, peak
+   nose-up tilt;
+4. a yaw-rate step to ``yaw_rate_deg_s``: 63 % rise time, steady rate;
+5. with a gimbal: a pitch angle step from the start angle: time to within 2 deg;
+6. setpoint loss at speed: time until the vehicle has stopped (< 0.5 m/s) after the last setpoint, and the mode
+   5 s later (ArduPilot stops after GUID_TIMEOUT and stays in GUIDED; PX4 leaves OFFBOARD after COM_OF_LOSS_T).
+
+:func:`compare` puts two measurements side by side with a tolerance per quantity; :func:`mock_dynamics_from`
+turns a real autopilot's measurement into the mock's :class:`~sim_replay.mock_autopilot.DynamicsConfig` values
+and the framing guard's ``velocity_response_s`` / ``drag_per_s``. ``sglafollow calibrate-mock`` runs it all.
+"""
+from __future__ import annotations
+
+import math
+import statistics
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Callable, Optional
+
+from app.mavlink.errors import CommandRejected, LinkError
+from app.mavlink.link import AutopilotLink
+from app.mavlink.modes import AutopilotKind
+
+GRAVITY_M_S2 = 9.80665
+#: Sample period of the measured responses (s).
+SAMPLE_S = 0.05
+
+
+@dataclass
+class CalibrationPlan:
+    """The command sequence (SI units; angles in degrees as named)."""
+
+    height_m: float = 20.0
+    step_speed_m_s: float = 5.0
+    step_hold_s: float = 10.0
+    stop_hold_s: float = 6.0
+    yaw_rate_deg_s: float = 30.0
+    yaw_hold_s: float = 4.0
+    gimbal_start_deg: float = -45.0
+    gimbal_step_deg: float = -20.0
+    loss_speed_m_s: float = 4.0
+    loss_watch_s: float = 8.0
+
+
+@dataclass
+class Measurement:
+    """What one autopilot did (``None``: not measured, e.g. no gimbal). Times in s, speeds m/s, angles deg."""
+
+    autopilot: str = ""
+    takeoff_disarmed_refused: Optional[bool] = None
+    takeoff_time_s: Optional[float] = None
+    takeoff_overshoot_m: Optional[float] = None
+    velocity_rise_s: Optional[float] = None
+    velocity_steady_m_s: Optional[float] = None
+    cruise_tilt_deg: Optional[float] = None
+    peak_tilt_deg: Optional[float] = None
+    stop_time_s: Optional[float] = None
+    peak_brake_tilt_deg: Optional[float] = None
+    yaw_rise_s: Optional[float] = None
+    yaw_steady_deg_s: Optional[float] = None
+    gimbal_step_s: Optional[float] = None
+    loss_stop_s: Optional[float] = None
+    loss_mode: Optional[str] = None
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def drag_per_s(self) -> Optional[float]:
+        """Linear drag (1/s) from the steady tilt at the steady speed."""
+        if self.cruise_tilt_deg is None or not self.velocity_steady_m_s:
+            return None
+        return GRAVITY_M_S2 * math.tan(math.radians(self.cruise_tilt_deg)) / self.velocity_steady_m_s
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["drag_per_s"] = self.drag_per_s
+        return d
+
+
+#: Tolerances of :func:`compare`: (absolute, relative) — a pair agrees when within either.
+TOLERANCES: dict[str, tuple[float, float]] = {
+    "takeoff_time_s": (3.0, 0.3),
+    "takeoff_overshoot_m": (1.0, 0.0),
+    "velocity_rise_s": (0.3, 0.25),
+    "velocity_steady_m_s": (0.3, 0.0),
+    "cruise_tilt_deg": (2.0, 0.0),
+    "peak_tilt_deg": (4.0, 0.2),
+    "stop_time_s": (0.6, 0.25),
+    "peak_brake_tilt_deg": (4.0, 0.2),
+    "yaw_rise_s": (0.2, 0.3),
+    "yaw_steady_deg_s": (2.0, 0.0),
+    "gimbal_step_s": (0.5, 0.3),
+    "loss_stop_s": (1.0, 0.2),
+}
+#: Quantities that must be equal.
+EXACT = ("takeoff_disarmed_refused", "loss_mode")
+
+
+@dataclass(frozen=True)
+class ComparisonRow:
+    quantity: str
+    mock: object
+    real: object
+    tolerance: str
+    agrees: Optional[bool]  # None: not measured on one side
+
+
+def compare(mock: Measurement, real: Measurement) -> list[ComparisonRow]:
+    """One row per quantity: the mock's value, the real autopilot's, the tolerance and whether they agree."""
+    rows = []
+    for name in ("takeoff_disarmed_refused", *TOLERANCES, "loss_mode"):
+        a, b = getattr(mock, name), getattr(real, name)
+        if name in EXACT:
+            rows.append(ComparisonRow(name, a, b, "equal", None if a is None or b is None else a == b))
+            continue
+        tol_abs, tol_rel = TOLERANCES[name]
+        text = f"±{tol_abs:g}" + (f" or ±{tol_rel:.0%}" if tol_rel else "")
+        agrees = None
+        if a is not None and b is not None:
+            agrees = abs(a - b) <= max(tol_abs, tol_rel * abs(b))
+        rows.append(ComparisonRow(name, a, b, text, agrees))
+    return rows
+
+
+def mock_dynamics_from(real: Measurement) -> dict[str, float]:
+    """The mock's dynamics keys and the framing guard's keys that reproduce ``real`` (only those measured)."""
+    out: dict[str, float] = {}
+    if real.velocity_rise_s is not None:
+        out["dynamics.velocity_time_constant_s"] = round(real.velocity_rise_s, 2)
+        out["framing.velocity_response_s"] = round(real.velocity_rise_s, 2)
+    if real.drag_per_s is not None:
+        out["dynamics.drag_per_s"] = round(real.drag_per_s, 3)
+        out["framing.drag_per_s"] = round(real.drag_per_s, 3)
+    if real.peak_tilt_deg is not None:
+        out["dynamics.max_horizontal_accel_m_s2"] = round(GRAVITY_M_S2 * math.tan(math.radians(real.peak_tilt_deg)), 2)
+    if real.yaw_rise_s is not None:
+        out["dynamics.yaw_rate_time_constant_s"] = round(real.yaw_rise_s, 2)
+    return out
+
+
+def format_table(rows: list[ComparisonRow], mock_name: str = "mock", real_name: str = "SITL") -> str:
+    """The comparison as a Markdown table."""
+    def fmt(v: object) -> str:
+        if v is None:
+            return "-"
+        if isinstance(v, float):
+            return f"{v:.2f}"
+        return str(v)
+    lines = [f"| quantity | {mock_name} | {real_name} | tolerance | agrees |", "|---|---:|---:|---|---|"]
+    for r in rows:
+        verdict = "-" if r.agrees is None else ("yes" if r.agrees else "**no**")
+        lines.append(f"| {r.quantity} | {fmt(r.mock)} | {fmt(r.real)} | {r.tolerance} | {verdict} |")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------------------- measuring
+def _forward_speed(link: AutopilotLink) -> float:
+    t = link.telemetry
+    if t.velocity_ned_m_s is None or t.yaw_rad is None:
+        return math.nan
+    vn, ve, _ = t.velocity_ned_m_s
+    return vn * math.cos(t.yaw_rad) + ve * math.sin(t.yaw_rad)
+
+
+def _hold(link: AutopilotLink, duration_s: float, vx: float, yaw_rate: float,
+          sample: Callable[[float], None]) -> None:
+    """Stream a body-velocity setpoint (forward ``vx`` m/s, ``yaw_rate`` rad/s) for ``duration_s``, calling
+    ``sample(t)`` every :data:`SAMPLE_S` with the time since the start (s)."""
+    t0 = time.monotonic()
+    while True:
+        t = time.monotonic() - t0
+        if t >= duration_s:
+            return
+        if not link.send_velocity_body(vx, 0.0, 0.0, yaw_rate):
+            raise LinkError(f"setpoint refused: {link.can_command.reason}")
+        sample(t)
+        time.sleep(SAMPLE_S)
+
+
+def _rise_time(samples: list[tuple[float, float]], target: float, fraction: float = 0.632) -> Optional[float]:
+    for t, v in samples:
+        if math.isfinite(v) and abs(v) >= fraction * abs(target):
+            return t
+    return None
+
+
+def _tail_mean(samples: list[tuple[float, float]], from_s: float) -> Optional[float]:
+    vals = [v for t, v in samples if t >= from_s and math.isfinite(v)]
+    return statistics.fmean(vals) if vals else None
+
+
+def measure(link: AutopilotLink, plan: CalibrationPlan = CalibrationPlan(),
+            log: Callable[[str], None] = lambda _: None) -> Measurement:
+    """Fly ``plan`` on the vehicle behind ``link`` (on the ground, disarmed, ready to arm) and measure it.
+
+    Simulation only: this arms and takes off. Raises :class:`LinkError` when a step cannot be flown.
+    """
+    kind = link.autopilot
+    m = Measurement(autopilot=kind.value if kind is not None else "unknown")
+    sim = link.simulation
+    if kind is AutopilotKind.ARDUPILOT:
+        _retry(lambda: sim.set_mode("GUIDED"), 90.0)
+    log("refusal: take-off while disarmed")
+    try:
+        sim.takeoff(plan.height_m)
+        m.takeoff_disarmed_refused = False
+    except CommandRejected as exc:
+        m.takeoff_disarmed_refused = True
+        m.notes.append(f"disarmed take-off: {exc.result_name}")
+    log("take-off")
+    sim.arm(retry_for_s=90.0)
+    t0 = time.monotonic()
+    sim.takeoff(plan.height_m)
+    sim.wait_until(lambda t: (t.relative_alt_m or 0.0) > 0.9 * plan.height_m, 90.0)
+    m.takeoff_time_s = time.monotonic() - t0
+    peak = 0.0
+    end = time.monotonic() + 6.0
+    while time.monotonic() < end:
+        peak = max(peak, link.telemetry.relative_alt_m or 0.0)
+        time.sleep(SAMPLE_S)
+    m.takeoff_overshoot_m = max(0.0, peak - plan.height_m)
+    if kind is AutopilotKind.PX4:
+        end = time.monotonic() + 1.5
+        while time.monotonic() < end:
+            link.offer_offboard()
+            time.sleep(0.05)
+        sim.set_mode("OFFBOARD")
+    sim.wait_until(lambda t: link.can_command.ok, 20.0)
+
+    log("forward velocity step")
+    speed: list[tuple[float, float]] = []
+    tilt: list[tuple[float, float]] = []
+
+    def sample_motion(t: float) -> None:
+        speed.append((t, _forward_speed(link)))
+        p = link.telemetry.pitch_rad
+        tilt.append((t, -math.degrees(p) if p is not None else math.nan))
+
+    _hold(link, plan.step_hold_s, plan.step_speed_m_s, 0.0, sample_motion)
+    m.velocity_rise_s = _rise_time(speed, plan.step_speed_m_s)
+    m.velocity_steady_m_s = _tail_mean(speed, plan.step_hold_s - 2.0)
+    m.cruise_tilt_deg = _tail_mean(tilt, plan.step_hold_s - 2.0)
+    m.peak_tilt_deg = max((v for _, v in tilt if math.isfinite(v)), default=None)
+    speed.clear(), tilt.clear()
+    _hold(link, plan.stop_hold_s, 0.0, 0.0, sample_motion)
+    stopped = [t for t, v in speed if math.isfinite(v) and abs(v) < 0.5]
+    m.stop_time_s = stopped[0] if stopped else None
+    m.peak_brake_tilt_deg = max((-v for _, v in tilt if math.isfinite(v)), default=None)
+
+    log("yaw-rate step")
+    rate = math.radians(plan.yaw_rate_deg_s)
+    rates: list[tuple[float, float]] = []
+    _hold(link, plan.yaw_hold_s, 0.0, rate,
+          lambda t: rates.append((t, math.degrees(link.telemetry.yaw_rate_rad_s or math.nan))))
+    m.yaw_rise_s = _rise_time(rates, plan.yaw_rate_deg_s)
+    m.yaw_steady_deg_s = _tail_mean(rates, plan.yaw_hold_s - 1.5)
+    _hold(link, 2.0, 0.0, 0.0, lambda t: None)
+
+    if link.gimbal.present:
+        log("gimbal pitch step")
+        link.gimbal.set_angles(math.radians(plan.gimbal_start_deg), 0.0)
+        time.sleep(3.0)
+        target = math.radians(plan.gimbal_step_deg)
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 10.0:
+            link.gimbal.set_angles(target, 0.0)
+            g = link.telemetry.gimbal_pitch_rad
+            if g is not None and abs(g - target) < math.radians(2.0):
+                m.gimbal_step_s = time.monotonic() - t0
+                break
+            time.sleep(SAMPLE_S)
+
+    log("setpoint loss at speed")
+    _hold(link, 5.0, plan.loss_speed_m_s, 0.0, lambda t: None)
+    t_last = time.monotonic()
+    stop_at = None
+    while time.monotonic() - t_last < plan.loss_watch_s:
+        v = _forward_speed(link)
+        if stop_at is None and math.isfinite(v) and abs(v) < 0.5:
+            stop_at = time.monotonic() - t_last
+        time.sleep(SAMPLE_S)
+    m.loss_stop_s = stop_at
+    m.loss_mode = link.telemetry.mode
+    return m
+
+
+def _retry(action: Callable[[], object], timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            action()
+            return
+        except CommandRejected:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(1.0)

@@ -1,0 +1,59 @@
+"""Mock-vs-real calibration (issue 14, item 5): the comparison, the keys it suggests, and the measurement itself
+flown over a real MAVLink link against the mock (the same code measures a SITL)."""
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from app.commands.calibrate_mock import _link
+from sim_replay.calibration import CalibrationPlan, Measurement, compare, format_table, measure, mock_dynamics_from
+from sim_replay.closed_loop import free_udp_port
+from sim_replay.mock_autopilot import GimbalModelConfig, MockAutopilot, MockConfig
+from sim_replay.mock_autopilot.config import CALIBRATED_DYNAMICS, calibrated_dynamics
+
+
+def test_compare_applies_each_tolerance() -> None:
+    mock = Measurement(takeoff_disarmed_refused=True, velocity_rise_s=1.3, cruise_tilt_deg=10.0, loss_mode="GUIDED")
+    real = Measurement(takeoff_disarmed_refused=True, velocity_rise_s=1.66, cruise_tilt_deg=12.5, loss_mode="RTL")
+    rows = {r.quantity: r for r in compare(mock, real)}
+    assert rows["takeoff_disarmed_refused"].agrees is True
+    assert rows["velocity_rise_s"].agrees is True  # 0.36 s off, within 25 % of 1.66 s
+    assert rows["cruise_tilt_deg"].agrees is False  # 2.5 deg off, 2 deg allowed
+    assert rows["loss_mode"].agrees is False
+    assert rows["gimbal_step_s"].agrees is None  # not measured
+    table = format_table(list(rows.values()))
+    assert "| cruise_tilt_deg | 10.00 | 12.50 | ±2 | **no** |" in table
+
+
+def test_suggested_keys_reproduce_the_measured_drag() -> None:
+    real = Measurement(velocity_rise_s=1.66, velocity_steady_m_s=5.0, cruise_tilt_deg=11.64, yaw_rise_s=0.35,
+                       peak_tilt_deg=20.7)
+    keys = mock_dynamics_from(real)
+    assert keys["dynamics.drag_per_s"] == pytest.approx(9.80665 * math.tan(math.radians(11.64)) / 5.0, abs=1e-3)
+    assert keys["framing.velocity_response_s"] == 1.66
+    assert set(CALIBRATED_DYNAMICS) == {"ardupilot", "px4"}
+    assert calibrated_dynamics("px4").drag_per_s == CALIBRATED_DYNAMICS["px4"]["drag_per_s"]
+
+
+@pytest.mark.slow
+def test_measure_recovers_the_mocks_own_dynamics() -> None:
+    # The calibration flown over UDP against the mock whose dynamics are known: what it measures must be them.
+    port = free_udp_port()
+    dyn = calibrated_dynamics("ardupilot")
+    mock = MockAutopilot(MockConfig(personality="ardupilot", listen=(f"udpin:127.0.0.1:{port}",), speedup=1.0,
+                                    gimbal=GimbalModelConfig(protocol="none"))).start()
+    link = _link(f"udpout:127.0.0.1:{port}", 1)
+    try:
+        m = measure(link, CalibrationPlan(height_m=5.0, step_hold_s=7.0, stop_hold_s=4.0, yaw_hold_s=2.5,
+                                          loss_watch_s=6.0))
+    finally:
+        link.close()
+        mock.stop()
+    assert m.takeoff_disarmed_refused is True
+    assert m.velocity_steady_m_s == pytest.approx(5.0, abs=0.3)
+    assert m.drag_per_s == pytest.approx(dyn.drag_per_s, abs=0.06)
+    assert m.velocity_rise_s == pytest.approx(dyn.velocity_time_constant_s, rel=0.3)
+    assert m.yaw_steady_deg_s == pytest.approx(30.0, abs=2.0)
+    assert m.gimbal_step_s is None  # no gimbal
+    assert m.loss_mode == "GUIDED" and m.loss_stop_s is not None  # GUID_TIMEOUT: stops, stays in GUIDED
