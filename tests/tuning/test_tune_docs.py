@@ -40,4 +40,4 @@ def test_the_images_the_walkthrough_shows_exist():
     images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", DOC)
     assert any("tuning_" in i for i in images)
     for image in images:
-        assert (ROOT / image).is_file(), image
+        assert (ROOT / "docs" / image).is_file(), image  # relative to the page, as a Markdown viewer reads it
