@@ -7,7 +7,7 @@ from typing import Optional
 import cv2
 import numpy as np
 
-from app.errors import UserError
+from common.errors import UserError
 from app.output_paths import check_video_file
 
 

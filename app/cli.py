@@ -1,12 +1,11 @@
 """The ``sglafollow`` command line.
 
 Subcommands live in :mod:`app.commands` (one module each). An unknown subcommand or a bad argument
-prints a usage message and exits with status 2 (argparse's convention). The user errors of every layer
-share a base: :class:`app.errors.UserError` (app and sim_replay; ``LinkConfigError``, ``DatasetError``,
-``ResultsError``, ``SpaceError``, ``ObjectiveError`` derive from it), :class:`tracker.errors.TrackerError`
-(bad box, frame or checkpoint) and :class:`control.errors.ConfigError` (bad control configuration), since
-``tracker`` and ``control`` import nothing from ``app``. A command that raises one of them prints it as one
-line ``sglafollow: error: ...`` and exits with status 2, without a traceback.
+prints a usage message and exits with status 2 (argparse's convention). The user errors of every package
+derive from one base, :class:`common.errors.UserError` (``tracker.errors.TrackerError``,
+``control.errors.ControlError``, ``LinkConfigError``, and the dataset, result, scenario, space, objective and
+study errors of ``sim_replay``): a command that raises one prints it as ``sglafollow: error: ...`` (one line
+per problem) and exits with status 2, without a traceback.
 """
 from __future__ import annotations
 
@@ -15,12 +14,7 @@ import importlib
 import sys
 from typing import Sequence
 
-from app.errors import UserError
-from control.errors import ConfigError
-from tracker.errors import TrackerError
-
-#: The error bases of user mistakes (see the module doc).
-USER_ERRORS: tuple[type[Exception], ...] = (UserError, TrackerError, ConfigError)
+from common.errors import UserError
 
 #: Subcommand modules, imported lazily so ``sglafollow --help`` stays fast.
 COMMAND_MODULES: tuple[str, ...] = (
@@ -56,7 +50,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except USER_ERRORS as exc:
+    except UserError as exc:
         # One line per problem (a configuration file with several bad keys lists each on its own line).
         print(f"sglafollow: error: {exc}", file=sys.stderr)
         return 2

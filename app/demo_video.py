@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 
 from app.annotate import write_video
-from app.errors import UserError
+from common.errors import UserError
 
 
 @dataclass(frozen=True)

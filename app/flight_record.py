@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional, TextIO
 
-from app.errors import UserError
+from common.errors import UserError
 
 RECORD_VERSION = 1
 

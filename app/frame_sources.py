@@ -17,7 +17,7 @@ from typing import Iterator, Optional
 import cv2
 import numpy as np
 
-from app.errors import UserError
+from common.errors import UserError
 
 IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
 

@@ -16,7 +16,7 @@ from typing import Callable, Iterator, Optional
 import cv2
 import numpy as np
 
-from app.errors import UserError
+from common.errors import UserError
 from app.frame_sources import IMAGE_EXTENSIONS, Frame, open_source
 
 

@@ -15,7 +15,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from app.errors import UserError
+from common.errors import UserError
 
 #: Video containers the annotated-video writer produces (OpenCV: ``.avi`` MJPG, the others mp4v).
 VIDEO_SUFFIXES: tuple[str, ...] = (".mp4", ".avi", ".mkv", ".mov")

@@ -13,12 +13,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Optional
 
-from app.errors import UserError
+from common.errors import UserError
 from app.flight_record import FlightRecord, FlightRecorder
 from app.follow_loop import command_to_dict, follow_step_to_dict
 from control.config import ControlConfig
 from control.config_io import config_from_dict
-from control.errors import ConfigError
 from control.follow import Follower
 from control.state_machine import ACTIVE_STATES
 from control.telemetry import VehicleTelemetry
@@ -48,10 +47,7 @@ def recorded_control_config(record: FlightRecord) -> ControlConfig:
     data = record.header.get("control_config")
     if not isinstance(data, dict):
         raise UserError(f"flight record {record.path}: header has no control_config")
-    try:
-        return config_from_dict(data, f"{record.path} (header control_config)")
-    except ConfigError as exc:
-        raise UserError(str(exc)) from None
+    return config_from_dict(data, f"{record.path} (header control_config)")
 
 
 def _telemetry(d: dict[str, Any], where: str) -> VehicleTelemetry:

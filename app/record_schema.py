@@ -12,7 +12,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from app.errors import UserError
+from common.errors import UserError
 
 _FRAME_BLOCKS = ("tracker", "telemetry", "command", "follow")
 _COMMAND_NUMBERS = ("vx_body_m_s", "vy_body_m_s", "vz_body_m_s", "yaw_rate_rad_s", "gimbal_pitch_rate_rad_s",

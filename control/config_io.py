@@ -1,7 +1,8 @@
 """Load, validate and print :class:`control.config.ControlConfig` (TOML or YAML).
 
-- :func:`load_config` reads a ``.toml`` / ``.yaml`` / ``.yml`` file; every problem (unknown key, wrong
-  type, out-of-range value, inconsistent pair) is reported in one :class:`ConfigError` whose lines read
+- :func:`load_config` reads a ``.toml`` / ``.yaml`` / ``.yml`` file with the project's one strict loader
+  (:mod:`common.strict_config`: unknown keys, wrong types) and adds the ranges and cross-key rules of the
+  control keys; every problem is reported in one :class:`ConfigError` whose lines read
   ``<file>: <dotted.key>: <problem>``.
 - :func:`config_to_toml` writes a configuration as TOML (values via ``tomli_w``) with a comment per key
   giving unit, range and meaning; the output loads back to an equal configuration.
@@ -10,24 +11,18 @@
 from __future__ import annotations
 
 import dataclasses
-import difflib
-import sys
 import typing
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator, Mapping
 
 import tomli_w
-import yaml
 
+from common.strict_config import (build_dataclass, has_type, raise_problems, read_config_file, show_value as _show,
+                                   type_name)
 from control.config import ControlConfig
 from control.errors import ConfigError
 from control.params import ParamSpec
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10 fallback
-    import tomli as tomllib
 
 
 @dataclass(frozen=True)
@@ -73,41 +68,22 @@ def load_config(path: str | Path) -> ControlConfig:
     Keys left out keep their defaults. Raises :class:`ConfigError` naming the file for a missing or
     unreadable file, a syntax error, or any invalid key or value.
     """
-    path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix not in (".toml", ".yaml", ".yml"):
-        raise ConfigError(f"{path}: unsupported configuration file type '{path.suffix}' (use .toml, .yaml or .yml)")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: configuration file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot read configuration file ({exc})") from None
-    try:
-        data = tomllib.loads(text) if suffix == ".toml" else yaml.safe_load(text)
-    except (tomllib.TOMLDecodeError, yaml.YAMLError) as exc:
-        detail = " ".join(str(exc).split())
-        raise ConfigError(f"{path}: not valid {'TOML' if suffix == '.toml' else 'YAML'}: {detail}") from None
-    if data is None:  # an empty YAML file
-        data = {}
+    data = read_config_file(path, "configuration file", ConfigError, allow_yaml=True)
     return config_from_dict(data, source=str(path))
 
 
 def config_from_dict(data: Any, source: str = "<config>") -> ControlConfig:
     """Build a validated :class:`ControlConfig` from nested mappings (as parsed from TOML/YAML)."""
     errors: list[str] = []
-    cfg = _build(ControlConfig(), data, "", errors)
+    cfg = build_dataclass(ControlConfig, data, "", errors) or ControlConfig()
     errors.extend(_check_values(cfg, cross_checks=not errors))
-    if errors:
-        raise ConfigError("\n".join(f"{source}: {e}" for e in errors))
+    raise_problems(errors, source, ConfigError)
     return cfg
 
 
 def validate_config(cfg: ControlConfig, source: str = "<config>") -> ControlConfig:
     """Check types, ranges and cross-key rules of an in-memory configuration; returns it unchanged."""
-    errors = _check_values(cfg)
-    if errors:
-        raise ConfigError("\n".join(f"{source}: {e}" for e in errors))
+    raise_problems(_check_values(cfg), source, ConfigError)
     return cfg
 
 
@@ -124,76 +100,17 @@ def check_key_value(key: str, value: Any) -> list[tuple[str, str]]:
         node = node.setdefault(part, {})
     node[parts[-1]] = value
     errors: list[str] = []
-    cfg = _build(ControlConfig(), data, "", errors)
+    cfg = build_dataclass(ControlConfig, data, "", errors)
     if not errors:
         errors.extend(_check_values(cfg, cross_checks=False))
     return [tuple(e.split(": ", 1)) for e in errors]  # type: ignore[misc]
 
 
-def _build(default: Any, data: Any, prefix: str, errors: list[str]) -> Any:
-    """``default`` (a config dataclass instance) with the keys of ``data`` replaced, recursively."""
-    cls = type(default)
-    where = prefix.rstrip(".") or "top level"
-    if not isinstance(data, Mapping):
-        errors.append(f"{where}: expected a table of keys, got {_show(data)}")
-        return default
-    known = {f.name: (f, t) for f, t in _sections(cls)}
-    kwargs: dict[str, Any] = {}
-    for key, value in data.items():
-        name = f"{prefix}{key}"
-        if key not in known:
-            hint = difflib.get_close_matches(str(key), list(known), n=1)
-            extra = f" (did you mean '{prefix}{hint[0]}'?)" if hint else f" (known keys here: {', '.join(known)})"
-            errors.append(f"{name}: unknown key{extra}")
-            continue
-        f, ftype = known[key]
-        if "section" in f.metadata:
-            kwargs[key] = _build(getattr(default, key), value, name + ".", errors)
-        else:
-            converted = _convert(value, ftype)
-            if converted is _BAD:
-                errors.append(f"{name}: {_show(value)} has the wrong type (expected {_type_name(ftype)})")
-            else:
-                kwargs[key] = converted
-    return dataclasses.replace(default, **kwargs)
-
-
-_BAD = object()
-
-
-def _convert(value: Any, ftype: type) -> Any:
-    if ftype is bool:
-        return value if isinstance(value, bool) else _BAD
-    if isinstance(value, bool):
-        return _BAD
-    if ftype is int:
-        return value if isinstance(value, int) else _BAD
-    if ftype is float:
-        return float(value) if isinstance(value, (int, float)) else _BAD
-    if ftype is str:
-        return value if isinstance(value, str) else _BAD
-    return _BAD
-
-
-def _type_name(ftype: type) -> str:
-    return {bool: "true or false", int: "an integer", float: "a number", str: "a string"}.get(ftype, str(ftype))
-
-
-def _show(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return repr(value)
-    if isinstance(value, (int, float)):
-        return f"{value:g}" if isinstance(value, float) else str(value)
-    return type(value).__name__ if isinstance(value, (dict, list)) else repr(value)
-
-
 def _check_values(cfg: ControlConfig, cross_checks: bool = True) -> list[str]:
     errors = []
     for info in iter_keys(cfg):
-        if _convert(info.value, info.type) is _BAD:
-            errors.append(f"{info.key}: {_show(info.value)} has the wrong type (expected {_type_name(info.type)})")
+        if not has_type(info.value, info.type):
+            errors.append(f"{info.key}: {_show(info.value)} has the wrong type (expected {type_name(info.type)})")
         elif info.type is not bool and info.spec.violates(info.value):
             errors.append(f"{info.key}: {_show(info.value)} is out of range (must be {info.spec.range_text()})")
     if errors or not cross_checks:

@@ -1,9 +1,11 @@
 """Errors raised by the control package, each with a message naming the file, key and value at fault."""
 from __future__ import annotations
 
+from common.errors import UserError
 
-class ControlError(Exception):
-    """Base class for control errors that are the caller's or user's to fix."""
+
+class ControlError(UserError):
+    """Base class for control errors that are the caller's or user's to fix (the command line's exit 2)."""
 
 
 class ConfigError(ControlError, ValueError):

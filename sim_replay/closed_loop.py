@@ -27,7 +27,7 @@ from typing import Any, Callable, Optional
 import numpy as np
 
 from app.annotate import AnnotatedVideoWriter
-from app.errors import UserError
+from common.errors import UserError
 from app.flight_record import FlightRecorder
 from app.follow_loop import FollowLoop, LoopConfig
 from app.frame_sources import Frame

@@ -11,7 +11,7 @@ from __future__ import annotations
 import contextlib
 from typing import TYPE_CHECKING, Any, Iterator
 
-from app.errors import UserError
+from common.errors import UserError
 from sim_replay.datasets.sequence import Sequence
 
 if TYPE_CHECKING:

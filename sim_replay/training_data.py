@@ -91,7 +91,7 @@ def _image_file_video(name: str, paths: list[Path], boxes: np.ndarray) -> Traini
 
 def trackingnet_videos(root: Path) -> list[TrainingVideo]:
     """TrackingNet: ``TRAIN_<k>/frames/<seq>/<i>.jpg`` (0-based) and ``TRAIN_<k>/anno/<seq>.txt`` (x,y,w,h)."""
-    from app.errors import UserError
+    from common.errors import UserError
 
     root = Path(root)
     chunks = sorted(p for p in root.glob("TRAIN_*") if p.is_dir())
@@ -115,7 +115,7 @@ def trackingnet_videos(root: Path) -> list[TrainingVideo]:
 def coco_videos(root: Path, split: str = "train2017", min_area_px: float = 64.0) -> list[TrainingVideo]:
     """COCO: ``annotations/instances_<split>.json`` + ``<split>/*.jpg``; each non-crowd object is a one-frame
     video (template and search come from the same image, as in the official training)."""
-    from app.errors import UserError
+    from common.errors import UserError
 
     root = Path(root)
     ann_path = root / "annotations" / f"instances_{split}.json"
@@ -155,7 +155,7 @@ def read_yolo_boxes(root: Path, min_area_px: float = 64.0) -> list[tuple[Path, n
     boxes smaller than ``min_area_px`` (pixels squared) are left out, images without a label file are skipped.
     A malformed line is an error naming the file and line.
     """
-    from app.errors import UserError
+    from common.errors import UserError
 
     root = Path(root)
     images = sorted(p for p in root.rglob("*") if p.suffix.lower() in YOLO_IMAGE_SUFFIXES and p.is_file())
@@ -207,7 +207,7 @@ def yolo_videos(root: Path, min_area_px: float = 64.0) -> list[TrainingVideo]:
 
 
 def _read_rgb(path: Path) -> np.ndarray:
-    from app.errors import UserError
+    from common.errors import UserError
 
     bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if bgr is None:
@@ -219,7 +219,7 @@ def copy_paste_videos(objects: Sequence[TrainingVideo], backgrounds: Sequence[Pa
                       frames: int = 40) -> list[TrainingVideo]:
     """``count`` copy-paste videos (:class:`tracker.training.copy_paste.CopyPasteVideo`): real annotated objects
     (a box drawn from ``objects``) moved over real ``backgrounds`` (image files), deterministic for ``seed``."""
-    from app.errors import UserError
+    from common.errors import UserError
     from tracker.training.copy_paste import CopyPasteConfig, CopyPasteVideo
 
     if not objects:
@@ -257,7 +257,7 @@ VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mov")
 def _read_clip(path: Path, stride: int, max_frames: int, max_width: int) -> list[np.ndarray]:
     """Every ``stride``-th frame (RGB) of a video file or an image folder, at most ``max_frames``, scaled down
     to at most ``max_width`` pixels wide."""
-    from app.errors import UserError
+    from common.errors import UserError
 
     frames: list[np.ndarray] = []
 
@@ -324,7 +324,7 @@ def teacher_videos(sources: Sequence[Path], make_teacher, *, tracks_per_source: 
     when the box leaves the frame; tracks with fewer than ``min_track`` kept boxes are dropped. The boxes are
     cached per source and settings in ``cache_dir`` (JSON), so the teacher runs once.
     """
-    from app.errors import UserError
+    from common.errors import UserError
 
     videos: list[TrainingVideo] = []
     t0 = time.monotonic()

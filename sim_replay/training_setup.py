@@ -44,8 +44,8 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
-from app.errors import UserError
-from tracker.strict_config import build_dataclass, read_toml
+from common.errors import UserError
+from common.strict_config import build_dataclass, raise_problems, read_config_file
 from tracker.training.selection import SelectionFitConfig
 from tracker.training.trainer import TrainConfig
 
@@ -114,11 +114,10 @@ def load_training_file(path: Optional[str | Path]) -> TrainingFile:
         source = "<built-in defaults>"
     else:
         p = Path(path)
-        data = read_toml(p, "training configuration", UserError)
+        data = read_config_file(p, "training configuration", UserError)
         errors: list[str] = []
         tf = build_dataclass(TrainingFile, data, "", errors)
-        if errors or tf is None:
-            raise UserError(f"training configuration {p}: " + "; ".join(errors))
+        raise_problems(errors, f"training configuration {p}", UserError)
         source = str(p)
     for d in tf.data:  # "~/data/..." in a training file means the user's home, as on the command line
         for key in ("root", "backgrounds", "teacher_models"):
@@ -165,8 +164,7 @@ def load_training_file(path: Optional[str | Path]) -> TrainingFile:
     for i, name in enumerate(tf.validation.sequences):
         if name not in builtin_scenarios():
             problems.append(f"validation.sequences[{i}]: unknown built-in scenario {name!r}")
-    if problems:
-        raise UserError(f"training configuration {source}: " + "; ".join(problems))
+    raise_problems(problems, f"training configuration {source}", UserError)
     return tf
 
 

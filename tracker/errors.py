@@ -1,9 +1,11 @@
 """Errors raised by the tracker package, each with a message naming the offending file/field/value."""
 from __future__ import annotations
 
+from common.errors import UserError
 
-class TrackerError(Exception):
-    """Base class for tracker errors that are the caller's or user's to fix."""
+
+class TrackerError(UserError):
+    """Base class for tracker errors that are the caller's or user's to fix (the command line's exit 2)."""
 
 
 class TrackerInputError(TrackerError, ValueError):

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from app.commands.dataset_options import add_dataset_arguments, dataset_options, load_from_args, output_report
 from app.commands.tracker_options import add_tracker_options, tracker_spec
-from app.errors import UserError
+from common.errors import UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -39,17 +39,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _link_config(args: argparse.Namespace):
     from control.config import ControlConfig
     from control.config_io import load_config
-    from control.errors import ConfigError
     from sim_replay.link_replay import LinkReplayConfig
 
     if not args.through_link:
         if args.config:
             raise UserError("--config is the control configuration of --through-link; give --through-link too")
         return None
-    try:
-        control = load_config(args.config) if args.config else ControlConfig()
-    except ConfigError as exc:
-        raise UserError(str(exc)) from None
+    control = load_config(args.config) if args.config else ControlConfig()
     return LinkReplayConfig(control=control)
 
 

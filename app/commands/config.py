@@ -10,10 +10,8 @@ from __future__ import annotations
 
 import argparse
 
-from app.errors import UserError
 from control.config import ControlConfig
 from control.config_io import config_to_toml, load_config
-from control.errors import ConfigError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -33,10 +31,7 @@ def run(args: argparse.Namespace) -> int:
     if args.defaults:
         print(config_to_toml(ControlConfig(), annotate=not args.plain), end="")
         return 0
-    try:
-        cfg = load_config(args.check)
-    except ConfigError as exc:
-        raise UserError(str(exc)) from None
+    cfg = load_config(args.check)
     print(f"# {args.check}: configuration is valid; effective configuration follows")
     print(config_to_toml(cfg, annotate=not args.plain), end="")
     return 0

@@ -4,21 +4,15 @@ from __future__ import annotations
 import dataclasses
 from typing import Optional
 
-from app.errors import UserError
+from common.errors import UserError
 from control.config import ControlConfig
 
 
 def load_control_config(path: Optional[str]) -> Optional[ControlConfig]:
     """The configuration file at ``path`` (None: None); an invalid file is a :class:`UserError` naming it."""
     from control.config_io import load_config
-    from control.errors import ConfigError
 
-    if path is None:
-        return None
-    try:
-        return load_config(path)
-    except ConfigError as exc:
-        raise UserError(str(exc)) from None
+    return None if path is None else load_config(path)
 
 
 def simulation_base_config(path: Optional[str]) -> ControlConfig:

@@ -10,7 +10,7 @@ import argparse
 from pathlib import Path
 
 from app.commands.dataset_options import add_dataset_arguments, load_from_args, output_report
-from app.errors import UserError
+from common.errors import UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from app.commands.control_options import simulation_base_config
 from app.commands.tracker_options import add_tracker_options, tracker_spec
-from app.errors import UserError
+from common.errors import UserError
 
 #: Largest seed count ``--seeds N`` accepts (a larger single number is refused, not read as a seed).
 MAX_SEEDS = 100

@@ -11,7 +11,7 @@ import logging
 import time
 
 from app.commands.number_options import check_positive
-from app.errors import UserError
+from common.errors import UserError
 
 
 def check_listen_url(url: str) -> None:

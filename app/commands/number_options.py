@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from typing import Optional
 
-from app.errors import UserError
+from common.errors import UserError
 
 #: Largest frame rate accepted for image sequences and output videos (frames per second).
 MAX_FPS = 1000.0

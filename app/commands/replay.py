@@ -23,7 +23,7 @@ from app.commands.control_options import load_control_config, simulation_base_co
 from app.commands.number_options import check_positive
 from app.commands.replay_faults import FAULT_KINDS, fault_options
 from app.commands.tracker_options import add_tracker_options, tracker_spec
-from app.errors import UserError
+from common.errors import UserError
 
 # The command line is the composition root: only here may `app` reach into `sim_replay` (lazily, inside
 # the functions), so that the app package itself never depends on the simulation harness.
@@ -71,16 +71,13 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"--record re-runs a recorded flight offline; {', '.join(flight_only)} "
                             f"apply to a simulated flight only")
         return _rerun(args)
-    from sim_replay.synthetic.scenario import ScenarioError, builtin_scenarios, load_scenario
+    from sim_replay.synthetic.scenario import builtin_scenarios, load_scenario
 
     if args.list_scenarios:
         for name in builtin_scenarios():
             print(f"{name:<22} {load_scenario(name).description}")
         return 0
-    try:
-        scenario = load_scenario(args.scenario)
-    except ScenarioError as exc:
-        raise UserError(str(exc)) from None
+    scenario = load_scenario(args.scenario)
     if args.seed is not None:
         scenario = dataclasses.replace(scenario, seed=args.seed)
     return _fly(args, scenario)

@@ -18,7 +18,7 @@ import re
 from dataclasses import dataclass
 from typing import Optional
 
-from app.errors import UserError
+from common.errors import UserError
 
 #: Fault kind -> (takes an END time, FlightOptions field of START, field of END).
 FAULT_KINDS: dict[str, tuple[bool, str, Optional[str]]] = {

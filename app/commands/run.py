@@ -20,7 +20,7 @@ from typing import Optional
 
 from app.commands.number_options import check_frame_rate
 from app.commands.tracker_options import add_tracker_options, tracker_spec
-from app.errors import UserError
+from common.errors import UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -57,7 +57,6 @@ def run(args: argparse.Namespace) -> int:
     from app.output_paths import check_output_file, check_video_file
     from control.config import ControlConfig
     from control.config_io import config_to_dict, load_config
-    from control.errors import ConfigError
     from control.follow import Follower
     from tracker.factory import build_tracker
 
@@ -71,10 +70,7 @@ def run(args: argparse.Namespace) -> int:
         check_output_file(args.record, "--record", "flight record")
     if args.video:
         check_video_file(args.video, "--video")
-    try:
-        control = load_config(args.config) if args.config else ControlConfig()
-    except ConfigError as exc:
-        raise UserError(str(exc)) from None
+    control = load_config(args.config) if args.config else ControlConfig()
     extra = {}
     if args.gcs_sysid:
         extra["camera_tracking"] = CameraTrackingConfig(gcs_system_ids=tuple(args.gcs_sysid))

@@ -17,7 +17,7 @@ import numpy as np
 
 from app.commands.number_options import check_frame_rate
 from app.commands.tracker_options import add_tracker_options, tracker_spec
-from app.errors import UserError
+from common.errors import UserError
 
 DEMO_DIR = Path("results/demo")
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from app.errors import UserError
+from common.errors import UserError
 
 # Composition root: the training data and validation come from sim_replay (imported inside run()).
 

@@ -25,7 +25,7 @@ from app.commands.control_options import load_control_config, simulation_base_co
 from app.commands.number_options import check_positive
 from app.commands.replay import MAX_DURATION_S
 from app.commands.tracker_options import add_tracker_options, tracker_spec
-from app.errors import UserError
+from common.errors import UserError
 
 #: Held-out scenarios of the comparison when --holdout is not given: the first two not tuned on.
 HOLDOUT_CANDIDATES = ("default", "speed_changes", "occlusion_trees", "straight_road", "stop_and_go", "turns",
@@ -118,29 +118,17 @@ def _holdout_scenarios(args: argparse.Namespace, tuned: tuple[Any, ...]) -> tupl
 
 
 def _space_and_objective(args: argparse.Namespace, offline: bool, metrics: tuple[Any, ...]) -> tuple[Any, Any]:
-    from sim_replay.tuning.objective import ObjectiveError, load_objective
-    from sim_replay.tuning.space import SpaceError, load_space
+    from sim_replay.tuning.objective import load_objective
+    from sim_replay.tuning.space import load_space
 
-    try:
-        space = load_space(args.space, offline=offline)
-    except SpaceError as exc:
-        raise UserError(str(exc)) from None
-    try:
-        objective = load_objective(args.objective, metrics, offline=offline)
-    except ObjectiveError as exc:
-        raise UserError(str(exc)) from None
-    return space, objective
+    return load_space(args.space, offline=offline), load_objective(args.objective, metrics, offline=offline)
 
 
 def _check_base(base: Any, space: Any, source: str) -> None:
     """The base configuration with the space's fixed values must itself be valid."""
-    from control.errors import ConfigError
     from sim_replay.tuning.space import apply_values
 
-    try:
-        apply_values(base, space.fixed_values(), f"{source} with the fixed values of {space.source}")
-    except ConfigError as exc:
-        raise UserError(str(exc)) from None
+    apply_values(base, space.fixed_values(), f"{source} with the fixed values of {space.source}")
 
 
 def _closed_loop(args: argparse.Namespace) -> tuple[Any, Any, Any, str, list[str]]:
@@ -207,7 +195,7 @@ def run(args: argparse.Namespace) -> int:
     _check_numbers(args)
     check_output_dir(args.out, "--out", "study")
     from sim_replay.tuning.session import TuneRequest, run_tuning
-    from sim_replay.tuning.study import StudyOptions, TuningError, default_storage
+    from sim_replay.tuning.study import StudyOptions, default_storage
 
     setup, space, holdout, what, notes = _closed_loop(args) if args.scenarios else _offline(args)
     if args.ray_address is not None:
@@ -230,8 +218,6 @@ def run(args: argparse.Namespace) -> int:
     log(f"tune: {len(space.searched)} parameters from {space.source}; each trial: {flights}")
     try:
         result = run_tuning(request, log)
-    except TuningError as exc:
-        raise UserError(str(exc)) from None
     except KeyboardInterrupt:
         log(f"tune: interrupted; re-run the same command to continue the study in {out}")
         raise

@@ -1,7 +1,7 @@
 """Errors raised by the autopilot link; every message names the command, value or setting involved."""
 from __future__ import annotations
 
-from app.errors import UserError
+from common.errors import UserError
 
 
 class LinkError(Exception):

@@ -1,11 +1,11 @@
 """Errors of the dataset readers.
 
-:class:`DatasetError` is a :class:`app.errors.UserError`: a malformed dataset on disk is the user's to fix, so the
+:class:`DatasetError` is a :class:`common.errors.UserError`: a malformed dataset on disk is the user's to fix, so the
 command line prints the message (which names the sequence and the file) and exits with status 2, no traceback.
 """
 from __future__ import annotations
 
-from app.errors import UserError
+from common.errors import UserError
 
 
 class DatasetError(UserError):

@@ -29,7 +29,7 @@ from typing import Optional
 
 import numpy as np
 
-from app.errors import UserError
+from common.errors import UserError
 from sim_replay.datasets.annotations import parse_box_line, read_box_file, read_box_lines
 from sim_replay.datasets.errors import DatasetError
 

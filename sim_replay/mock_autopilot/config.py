@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from app.errors import UserError
+from common.errors import UserError
 
 PERSONALITIES = ("ardupilot", "px4")
 

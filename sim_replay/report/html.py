@@ -10,7 +10,7 @@ import os
 from pathlib import Path
 from typing import Any, Optional
 
-from app.errors import UserError
+from common.errors import UserError
 from sim_replay.report.verdict import GoalCheck, Mark
 
 INDEX_HTML = "index.html"

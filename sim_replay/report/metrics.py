@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Optional
 
-from app.errors import UserError
+from common.errors import UserError
 from app.flight_record import FlightRecord, json_safe
 from control.state_machine import FollowState
 from sim_replay.report.episodes import Episodes, Reacquisitions, episodes, reacquisitions, time_in_state_s

@@ -20,7 +20,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from app.errors import UserError  # noqa: E402
+from common.errors import UserError  # noqa: E402
 from control.state_machine import FollowState  # noqa: E402
 from sim_replay.report.series import FlightSeries, box_centres_px  # noqa: E402
 from sim_replay.report.stats import runs  # noqa: E402

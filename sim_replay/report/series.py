@@ -8,7 +8,7 @@ Every array has one entry per frame record, in file order. Units and frames as i
   setpoints in radians relative to the body;
 * positions ``north``/``east`` in metres (NED relative to home).
 
-A frame missing a field the report needs raises :class:`app.errors.UserError` naming the file, the frame
+A frame missing a field the report needs raises :class:`common.errors.UserError` naming the file, the frame
 index and the key; truth fields are optional (a real flight has none) and absent truth is NaN.
 """
 from __future__ import annotations
@@ -19,7 +19,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from app.errors import UserError
+from common.errors import UserError
 from app.flight_record import FlightRecord
 from control.state_machine import FollowState
 

@@ -7,7 +7,7 @@ from typing import Optional, Union
 
 import cv2
 
-from app.errors import UserError
+from common.errors import UserError
 from app.flight_record import FlightRecord, read_record
 from sim_replay.report.html import POSTER_JPG, write_html
 from sim_replay.report.metrics import FlightMetrics, compute_metrics, write_metrics_json

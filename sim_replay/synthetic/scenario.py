@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
-from tracker.strict_config import build_dataclass, read_toml
+from common.errors import UserError
+from common.strict_config import build_dataclass, raise_problems, read_config_file
 
 BUILTIN_DIR = Path(__file__).with_name("scenarios")
 TEXTURE_NAMES = ("grass", "gravel", "brick", "moon", "camera")
@@ -22,7 +23,7 @@ TARGET_KINDS = ("car", "person", "truck")
 OCCLUDER_KINDS = ("tree", "bridge")
 
 
-class ScenarioError(ValueError):
+class ScenarioError(UserError, ValueError):
     """A scenario file or name is invalid; the message names the file and key."""
 
 
@@ -243,8 +244,7 @@ def scenario_from_dict(data: dict, source: str = "<scenario>") -> Scenario:
     s = build_dataclass(Scenario, data, "", errors)
     if s is not None and not errors:
         _check(s, errors)
-    if errors or s is None:
-        raise ScenarioError(f"scenario {source}: " + "; ".join(errors))
+    raise_problems(errors, f"scenario {source}", ScenarioError)
     return s
 
 
@@ -261,6 +261,6 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         if not p.is_file():
             raise ScenarioError(f"unknown scenario {name_or_path!r}; built-ins: {', '.join(builtin_scenarios())} "
                                 "(or give the path of a .toml file)")
-    data = read_toml(p, "scenario file", ScenarioError)
+    data = read_config_file(p, "scenario file", ScenarioError)
     data.setdefault("name", p.stem)
     return scenario_from_dict(data, str(p))

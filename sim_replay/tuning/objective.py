@@ -29,9 +29,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Optional
 
-from app.errors import UserError
+from common.errors import UserError
 from sim_replay.tuning.metrics import Metric
-from tracker.strict_config import build_dataclass, read_toml
+from common.strict_config import build_dataclass, raise_problems, read_config_file
 
 BUILTIN_DIR = Path(__file__).parent
 DEFAULT_OBJECTIVE = BUILTIN_DIR / "default_objective.toml"
@@ -121,8 +121,8 @@ def load_objective(path: Optional[str | Path], metrics: tuple[Metric, ...], *, o
     ``metrics`` are the metrics this kind of study computes (closed loop or offline); a weight or objective
     naming another one is an error that lists them."""
     default_path = DEFAULT_OFFLINE_OBJECTIVE if offline else DEFAULT_OBJECTIVE
-    default = read_toml(default_path, "objective file", ObjectiveError)
-    data = default if path is None else read_toml(Path(path), "objective file", ObjectiveError)
+    default = read_config_file(default_path, "objective file", ObjectiveError)
+    data = default if path is None else read_config_file(path, "objective file", ObjectiveError)
     source = str(default_path if path is None else path)
     merged = {**default, **data}
     return objective_from_dict(merged, source, metrics)
@@ -141,8 +141,7 @@ def objective_from_dict(data: Mapping[str, Any], source: str, metrics: tuple[Met
         if multi.enabled:
             _check_multi(multi, known, errors)
         _check_pruning(pruning, errors)
-    if errors or parsed is None:
-        raise ObjectiveError("\n".join(f"{source}: {e}" for e in errors))
+    raise_problems(errors, source, ObjectiveError)
     return Objective(weights, multi, pruning, source)
 
 

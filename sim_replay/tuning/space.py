@@ -31,10 +31,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Optional
 
-from app.errors import UserError
+from common.errors import UserError
 from control.config import ControlConfig
 from control.config_io import check_key_value, config_from_dict, config_to_dict, iter_keys
-from tracker.strict_config import read_toml
+from common.strict_config import raise_problems, read_config_file, show_value as _show
 
 #: The fields of one parameter table.
 SPEC_FIELDS = ("low", "high", "log", "step", "choices", "fixed")
@@ -144,18 +144,10 @@ class SearchSpace:
         return {p.key: p.describe() for p in self.params}
 
 
-def _show(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return f"{value:g}"
-    return repr(value) if isinstance(value, str) else str(value)
-
-
 def load_space(path: Optional[str | Path], *, offline: bool = False) -> SearchSpace:
     """Read a space file (``None``: the built-in default space, closed-loop or offline)."""
     p = Path(path) if path is not None else (DEFAULT_OFFLINE_SPACE if offline else DEFAULT_SPACE)
-    data = read_toml(p, "search space file", SpaceError)
+    data = read_config_file(p, "search space file", SpaceError)
     return space_from_dict(data, str(p), offline=offline)
 
 
@@ -182,8 +174,7 @@ def space_from_dict(data: Mapping[str, Any], source: str, *, offline: bool = Fal
         params.append(param)
     if not errors and not any(p.searched for p in params):
         errors.append("no parameter to search (every key is fixed or the file is empty)")
-    if errors:
-        raise SpaceError("\n".join(f"{source}: {e}" for e in errors))
+    raise_problems(errors, source, SpaceError)
     return SearchSpace(tuple(params), source)
 
 

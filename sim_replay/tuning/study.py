@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Optional
 
+from common.errors import UserError
 from sim_replay.tuning.space import SearchSpace, values_of
 from sim_replay.tuning.trial import TrialSetup, run_trial
 
@@ -35,7 +36,7 @@ FAILURE_ATTR = "failure_reason"
 PRUNED_AT_ATTR = "pruned_at_checkpoint"
 
 
-class TuningError(Exception):
+class TuningError(UserError):
     """A study cannot be opened or run as asked (storage, settings that differ from the stored study, ...)."""
 
 

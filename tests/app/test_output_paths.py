@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from app.errors import UserError
+from common.errors import UserError
 from app.output_paths import check_output_dir, check_output_file, check_video_file
 
 

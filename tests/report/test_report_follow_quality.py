@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from app.errors import UserError
+from common.errors import UserError
 from app.flight_record import read_record
 from report_records import make_frame, make_truth, write_record
 from sim_replay.matrix import FlightOutcome, markdown_table, rows_of

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from app.errors import UserError
+from common.errors import UserError
 from report_records import make_frame, make_truth
 from sim_replay.report import write_report
 

@@ -111,7 +111,7 @@ def test_replay_malformed_scenario_file(tmp_path, capsys):
     p = tmp_path / "s.toml"
     p.write_text("duration_s = 5\n[[targets]]\nwaypoints = [[0, 0], [10, 0]]\nspeeds = [[0, 1]]\nspeed = 3\n")
     assert main(["replay", "--scenario", str(p), "--out", str(tmp_path / "o")]) == 2
-    assert "targets[0].speed: unknown key (did you mean speeds?)" in capsys.readouterr().err
+    assert "targets[0].speed: unknown key (did you mean 'targets[0].speeds'?)" in capsys.readouterr().err
 
 
 def _free_port() -> int:

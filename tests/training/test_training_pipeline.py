@@ -11,7 +11,7 @@ import timm
 import torch
 
 from app.cli import main
-from app.errors import UserError
+from common.errors import UserError
 from tracker.checkpoint import save_checkpoint
 from tracker.losses import sglatrack_loss
 from tracker.models import build_sglatrack
@@ -154,7 +154,7 @@ def test_bad_training_configurations_are_clear_errors(tmp_path, capsys):
     bad.write_text("[train]\nepochz = 3\n[[data]]\nformat = 'got10k'\nroot = '/nonexistent/got'\n")
     assert main(["train", "--config", str(bad), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
-    assert "train.epochz: unknown key (did you mean epochs?)" in err
+    assert "train.epochz: unknown key (did you mean 'train.epochs'?)" in err
     bad.write_text("[train]\namp = 'fp8'\n[[data]]\nformat = 'got10k'\nroot = '/nonexistent/got'\n")
     assert main(["train", "--config", str(bad), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err

@@ -11,7 +11,7 @@ import torch
 from skimage import data as skdata
 
 from app.cli import main
-from app.errors import UserError
+from common.errors import UserError
 from tracker.checkpoint import save_checkpoint
 from tracker.losses import similarity_loss
 from tracker.models import build_sglatrack

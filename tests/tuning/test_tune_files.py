@@ -105,14 +105,14 @@ def test_every_value_of_a_space_is_checked_by_the_configuration_rules():
     ("[weights]\nlost_episodes = -1\n", "weights.lost_episodes: -1 is not a weight (a number >= 0)"),
     ("[weights]\nlost_episodes = true\n", "weights.lost_episodes: True is not a weight"),
     ("[weights]\nlost_episodes = 0\n", "weights: at least one metric needs a weight > 0"),
-    ("[weight]\nlost_episodes = 1\n", "weight: unknown key (did you mean weights?)"),
+    ("[weight]\nlost_episodes = 1\n", "weight: unknown key (did you mean 'weights'?)"),
     ("[multi_objective]\nenabled = true\nmetrics = ['centring_error_mean_fraction', 'jerk']\n",
      "multi_objective.metrics[1]: unknown metric 'jerk'"),
     ("[multi_objective]\nenabled = true\nmetrics = ['lost_episodes']\n",
      "multi_objective.metrics: expected a list of two metric names"),
     ("[pruning]\ncheckpoints_per_flight = 0\n", "pruning.checkpoints_per_flight: 0 must be >= 1"),
     ("[pruning]\npercentile = 100\n", "pruning.percentile: 100 must be between 0 and 100"),
-    ("[pruning]\nstartup_trials = 'five'\n", "pruning.startup_trials: expected an integer, got 'five'"),
+    ("[pruning]\nstartup_trials = 'five'\n", "pruning.startup_trials: 'five' has the wrong type (expected an integer)"),
 ])
 def test_bad_objective_files_are_clear_errors(tmp_path, text, message):
     p = write(tmp_path / "objective.toml", text)
