@@ -2,9 +2,12 @@
 
 Line types (key ``type``):
 
-* ``header`` (first line): ``version``, ``started_unix_s``, ``image_size`` ``[w, h]`` (pixels), ``tracker``,
-  ``source``, ``scenario`` (simulation only, else null), ``control_config`` (the full control
-  configuration as a nested dict, see ``sglafollow config --defaults``).
+* ``header`` (first line): ``version``, ``started_unix_s``, then the fields of :class:`RecordHeader`:
+  ``image_size`` ``[w, h]`` (pixels), ``tracker``, ``source``, ``scenario`` (simulation only, else null),
+  ``personality`` (the mocked autopilot's, else null), ``connect`` (the autopilot URL, null for a mock the
+  harness started), ``control_config`` (the full control configuration as a nested dict, see
+  ``sglafollow config --defaults``). A re-run record (``replay --record``) copies the recorded header and adds
+  ``rerun_of``.
 * ``frame`` (one per processed frame):
     - ``frame`` (index), ``t_s`` (capture timestamp, seconds; simulated seconds in a simulation),
     - ``latency_ms``: ``capture_to_tracker``, ``tracker``, ``filter_controller`` (= ``filter`` + ``controller``:
@@ -36,11 +39,46 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Optional, TextIO
+from typing import TYPE_CHECKING, Any, Mapping, Optional, TextIO
 
 from common.errors import UserError
 
+if TYPE_CHECKING:
+    from control.config import ControlConfig
+
 RECORD_VERSION = 1
+
+
+@dataclass(frozen=True)
+class RecordHeader:
+    """What a flight record's header says about the flight (the line adds ``version`` and ``started_unix_s``).
+
+    Attributes:
+        image_size: camera image ``(width, height)`` in pixels.
+        tracker: the tracker's name (``sglatrack``, ``nano``, ``mil``, ...).
+        source: where the frames came from, in words (camera, file, synthetic camera and scenario).
+        control: the control configuration of the flight (written in full as ``control_config``).
+        scenario: the simulated scenario's name (None for real footage).
+        personality: the mocked autopilot's personality (None when the autopilot is not a mock the harness
+            started).
+        connect: the autopilot URL the link connected to (None for a mock the harness started).
+    """
+
+    image_size: tuple[int, int]
+    tracker: str
+    source: str
+    control: "ControlConfig"
+    scenario: Optional[str] = None
+    personality: Optional[str] = None
+    connect: Optional[str] = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The header fields as written (``control`` as the nested ``control_config`` dict)."""
+        from control.config_io import config_to_dict
+
+        return {"image_size": [int(self.image_size[0]), int(self.image_size[1])], "tracker": self.tracker,
+                "source": self.source, "scenario": self.scenario, "personality": self.personality,
+                "connect": self.connect, "control_config": config_to_dict(self.control)}
 
 
 def json_safe(obj: Any) -> Any:
@@ -59,7 +97,9 @@ def json_safe(obj: Any) -> Any:
 class FlightRecorder:
     """Writes a flight record file line by line (flushed each line). Use as a context manager."""
 
-    def __init__(self, path: str | Path, header: dict[str, Any]) -> None:
+    def __init__(self, path: str | Path, header: RecordHeader | Mapping[str, Any]) -> None:
+        """Open ``path`` and write the header line: a :class:`RecordHeader`, or the mapping of a recorded header
+        (a re-run copies it)."""
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         try:
@@ -67,7 +107,8 @@ class FlightRecorder:
         except OSError as exc:
             raise UserError(f"cannot write flight record {self.path}: {exc.strerror}") from None
         self.frames = 0
-        self._write({"type": "header", "version": RECORD_VERSION, "started_unix_s": time.time(), **header})
+        fields = header.to_dict() if isinstance(header, RecordHeader) else dict(header)
+        self._write({"type": "header", "version": RECORD_VERSION, "started_unix_s": time.time(), **fields})
 
     def _write(self, obj: dict[str, Any]) -> None:
         if self._f is None:

@@ -201,11 +201,11 @@ def loop_latency(tracker, frames, init_box, fps: float, seconds: float) -> tuple
 
     from app.follow_loop import FollowLoop
     from app.live_sources import open_live_source
-    from app.mavlink.link import AutopilotLink
     from control.config import ControlConfig
     from control.follow import Follower
-    from sim_replay.closed_loop import free_udp_port, replay_link_config, take_off
-    from sim_replay.mock_autopilot import MockAutopilot, MockConfig
+    from sim_replay.closed_loop import replay_link_config, take_off
+    from sim_replay.loopback import loopback_vehicle
+    from sim_replay.mock_autopilot import MockConfig
 
     scenario = load_scenario("default")
     with tempfile.TemporaryDirectory() as tmp:
@@ -216,14 +216,10 @@ def loop_latency(tracker, frames, init_box, fps: float, seconds: float) -> tuple
         for i in range(n_needed):
             writer.write(cv2.cvtColor(frames[i % len(frames)], cv2.COLOR_RGB2BGR))
         writer.release()
-        port = free_udp_port()
-        mock = MockAutopilot(MockConfig(personality="ardupilot", listen=(f"udpin:127.0.0.1:{port}",),
-                                        speedup=1.0)).start()
-        url = f"udpout:127.0.0.1:{port}"
         control = ControlConfig()
-        link = AutopilotLink.connect(url, replay_link_config(url, control, discovery_timeout_s=15.0))
         stats: dict[str, list[float]] = {}
-        try:
+        with loopback_vehicle(MockConfig(personality="ardupilot", speedup=1.0),
+                              lambda url: replay_link_config(url, control, discovery_timeout_s=15.0)) as (mock, link):
             take_off(link, mock, scenario)
             source = open_live_source(str(clip), fps=fps)
             loop = FollowLoop(tracker, Follower(control), link=link)
@@ -244,9 +240,6 @@ def loop_latency(tracker, frames, init_box, fps: float, seconds: float) -> tuple
             dropped = source.dropped
             source.close()
             sent = loop.setpoints_sent
-        finally:
-            link.close()
-            mock.stop()
     if sent == 0:
         raise RuntimeError("the loop sent no setpoint: the latency of 'send' would not be measured")
     return {k: (float(np.percentile(v, 50)), float(np.percentile(v, 99))) for k, v in stats.items()}, n, dropped

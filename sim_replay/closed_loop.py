@@ -15,9 +15,9 @@ looking at it.
 """
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
-import socket
 import sys
 import time
 from dataclasses import dataclass, field
@@ -26,10 +26,9 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
-from app.annotate import AnnotatedVideoWriter
-from common.errors import UserError
-from app.flight_record import FlightRecorder
+from app.flight_record import FlightRecorder, RecordHeader
 from app.follow_loop import FollowLoop, LoopConfig
+from app.follow_session import FollowSession
 from app.frame_sources import Frame
 from app.link_setup import link_config_for
 from app.mavlink.config import LinkConfig
@@ -37,9 +36,9 @@ from app.mavlink.config import DEFAULT_STREAM_RATES_HZ
 from app.mavlink.errors import LinkError
 from app.mavlink.link import AutopilotLink
 from app.mavlink.modes import AutopilotKind
+from common.errors import UserError
 from control.config import ControlConfig
-from control.config_io import config_to_dict
-from control.follow import Follower
+from sim_replay.loopback import loopback_vehicle
 from sim_replay.mock_autopilot import MockAutopilot, MockConfig
 from sim_replay.synthetic.camera import CameraPose, SyntheticCamera
 from sim_replay.synthetic.paths import PathMotion
@@ -156,13 +155,6 @@ def control_for_scenario(base: ControlConfig, scenario: Scenario) -> ControlConf
                            f"scenario {scenario.name}")
 
 
-def free_udp_port() -> int:
-    """A UDP port on 127.0.0.1 that is free right now (for a mock autopilot)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 class _Placement:
     """Vehicle local NED (home at take-off) <-> scenario world NED."""
 
@@ -202,29 +194,25 @@ def fly(scenario: Scenario, tracker: Tracker, tracker_name: str, control: Contro
     """Fly ``scenario`` closed loop and return the result (the record and video are written as it flies)."""
     placement = _Placement(scenario)
     camera = SyntheticCamera(scenario)
-    mock: Optional[MockAutopilot] = None
-    link: Optional[AutopilotLink] = None
-    try:
-        if options.connect is None:
-            port = free_udp_port()
-            mock = MockAutopilot(MockConfig(personality=options.personality, listen=(f"udpin:127.0.0.1:{port}",),
-                                            speedup=options.speedup)).start()
-            url = f"udpout:127.0.0.1:{port}"
-        else:
-            url = options.connect
+
+    def link_config(url: str) -> LinkConfig:
+        return replay_link_config(url, control, discovery_timeout_s=15.0, link_timeout_s=3.0,
+                                  target_system=options.target_system)
+
+    with contextlib.ExitStack() as stack:  # closes the link, then stops the mock
+        mock: Optional[MockAutopilot] = None
         try:
-            link = AutopilotLink.connect(url, replay_link_config(url, control, discovery_timeout_s=15.0,
-                                                                 link_timeout_s=3.0,
-                                                                 target_system=options.target_system))
+            if options.connect is None:
+                mock, link = stack.enter_context(loopback_vehicle(
+                    MockConfig(personality=options.personality, speedup=options.speedup), link_config))
+            else:
+                link = stack.enter_context(contextlib.closing(
+                    AutopilotLink.connect(options.connect, link_config(options.connect))))
         except LinkError as exc:
-            raise UserError(f"cannot connect to the vehicle at {url}: {exc}") from None
+            where = f"at {options.connect}" if options.connect is not None else "(the mocked autopilot)"
+            raise UserError(f"cannot connect to the vehicle {where}: {exc}") from None
         take_off(link, mock, scenario)
         return _fly_loop(scenario, camera, placement, tracker, tracker_name, control, options, link, mock)
-    finally:
-        if link is not None:
-            link.close()
-        if mock is not None:
-            mock.stop()
 
 
 def take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scenario) -> None:
@@ -315,16 +303,13 @@ def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement
     fps = scenario.camera.fps
     duration = options.duration_s if options.duration_s is not None else scenario.duration_s
     n_frames = int(round(duration * fps))
-    recorder = None
-    if options.record_path is not None:
-        recorder = FlightRecorder(options.record_path, {
-            "image_size": [scenario.camera.width_px, scenario.camera.height_px], "tracker": tracker_name,
-            "source": f"synthetic camera, scenario {scenario.name}", "scenario": scenario.name,
-            "personality": options.personality if options.connect is None else None, "connect": options.connect,
-            "control_config": config_to_dict(control)})
-    video = (AnnotatedVideoWriter(options.video_path, fps, (scenario.camera.width_px, scenario.camera.height_px))
-             if options.video_path is not None else None)
-    loop = FollowLoop(tracker, Follower(control), link=link, config=options.loop, recorder=recorder, video=video)
+    header = RecordHeader(image_size=(scenario.camera.width_px, scenario.camera.height_px), tracker=tracker_name,
+                          source=f"synthetic camera, scenario {scenario.name}", control=control, scenario=scenario.name,
+                          personality=options.personality if options.connect is None else None,
+                          connect=options.connect)
+    session = FollowSession(tracker, header, link, loop_config=options.loop, record_path=options.record_path,
+                            video_path=options.video_path, video_fps=fps)
+    loop, recorder = session.loop, session.recorder
     desired = control.follow.desired_distance_m
     if mock is None:
         _warm_up(tracker, camera, _pose_from_link(link, placement, options.loop.fixed_camera_pitch_deg))
@@ -388,13 +373,9 @@ def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement
         ended = "interrupted"
         raise
     finally:
-        loop.shutdown(len(states) / fps, f"flight ended: {ended}")
-        if mock is not None:
-            mock.run_until(None)
-        if recorder is not None:
-            recorder.close(ended)
-        if video is not None:
-            video.close()
+        # The paced mock runs free again after the loop's brake, so it applies it.
+        session.end(len(states) / fps, ended, f"flight ended: {ended}",
+                    then=(lambda: mock.run_until(None)) if mock is not None else None)
         if options.progress:
             print(file=sys.stderr)
     return FlightResult(frames=len(states), wall_s=time.monotonic() - t0_wall, sim_s=len(states) / fps,

@@ -24,28 +24,30 @@ latency ms.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Iterator, Optional
 
 import numpy as np
 
-from app.flight_record import FlightRecorder, read_record
-from app.follow_loop import FollowLoop, LoopConfig
+from app.flight_record import RecordHeader, read_record
+from app.follow_loop import LoopConfig
+from app.follow_session import FollowSession
 from app.frame_sources import Frame
+from app.mavlink.config import LinkConfig
 from app.mavlink.errors import LinkError
 from app.mavlink.link import AutopilotLink
 from control.config import ControlConfig
-from control.config_io import config_to_dict
-from control.follow import Follower
-from sim_replay.closed_loop import (advance_mock, control_for_scenario, free_udp_port, point_gimbal,
-                                    replay_link_config, wait_for)
+from sim_replay.closed_loop import advance_mock, control_for_scenario, point_gimbal, replay_link_config, wait_for
 from sim_replay.datasets.errors import DatasetError
 from sim_replay.datasets.sequence import Sequence
 from sim_replay.datasets.synthetic import SyntheticSequence
+from sim_replay.loopback import loopback_vehicle
 from sim_replay.mock_autopilot import MockAutopilot, MockConfig
 from sim_replay.mock_autopilot.config import DEFAULT_TELEMETRY_RATES_HZ
 from sim_replay.report.metrics import compute_metrics
@@ -195,31 +197,24 @@ def _geometry(sequence: Sequence, config: LinkReplayConfig) -> tuple[ControlConf
     return config.control, config.control.height.desired_height_m, config.gimbal_pitch_deg
 
 
-def _start_vehicle(config: LinkReplayConfig, control: ControlConfig, height_m: float,
-                   gimbal_pitch_deg: float) -> tuple[MockAutopilot, AutopilotLink]:
-    """A mock airborne in GUIDED at ``height_m`` and the app's link to it, gimbal at its start angle."""
-    port = free_udp_port()
+@contextmanager
+def _airborne_vehicle(config: LinkReplayConfig, control: ControlConfig, height_m: float,
+                      gimbal_pitch_deg: float) -> Iterator[tuple[MockAutopilot, AutopilotLink]]:
+    """A mock airborne in GUIDED at ``height_m`` and the app's link to it, gimbal at its start angle; both are
+    closed on exit. Raises :class:`LinkError` when they cannot be set up in ``config.setup_timeout_s``."""
     rates = dict(DEFAULT_TELEMETRY_RATES_HZ, HEARTBEAT=config.heartbeat_rate_hz)
-    mock = MockAutopilot(MockConfig(personality="ardupilot", listen=(f"udpin:127.0.0.1:{port}",),
-                                    speedup=config.speedup, telemetry_rates_hz=rates,
-                                    start_armed_in_air_alt_m=height_m, start_mode="GUIDED")).start()
-    url = f"udpout:127.0.0.1:{port}"
-    try:
-        link = AutopilotLink.connect(url, replay_link_config(url, control, discovery_timeout_s=config.setup_timeout_s,
-                                                             link_timeout_s=config.link_timeout_s,
-                                                             heartbeat_margin_s=config.link_timeout_s))
-    except BaseException:
-        mock.stop()
-        raise
-    try:
+    mock_config = MockConfig(personality="ardupilot", speedup=config.speedup, telemetry_rates_hz=rates,
+                             start_armed_in_air_alt_m=height_m, start_mode="GUIDED")
+
+    def link_config(url: str) -> LinkConfig:
+        return replay_link_config(url, control, discovery_timeout_s=config.setup_timeout_s,
+                                  link_timeout_s=config.link_timeout_s, heartbeat_margin_s=config.link_timeout_s)
+
+    with loopback_vehicle(mock_config, link_config) as (mock, link):
         point_gimbal(link, gimbal_pitch_deg, config.setup_timeout_s)
         wait_for(lambda: link.can_command.ok, config.setup_timeout_s,
-              f"the mock to be airborne in GUIDED (mode {link.telemetry.mode})")
-    except BaseException:
-        link.close()
-        mock.stop()
-        raise
-    return mock, link
+                 f"the mock to be airborne in GUIDED (mode {link.telemetry.mode})")
+        yield mock, link
 
 
 def track_through_link(sequence: Sequence, tracker: Tracker, tracker_name: str, record_path: Path,
@@ -233,48 +228,48 @@ def track_through_link(sequence: Sequence, tracker: Tracker, tracker_name: str, 
     rejected and :class:`DatasetError` when the mock or link cannot be set up.
     """
     control, height_m, pitch_deg = _geometry(sequence, config)
-    try:
-        mock, link = _start_vehicle(config, control, height_m, pitch_deg)
-    except LinkError as exc:
-        raise DatasetError(f"sequence {sequence.name}: --through-link: {exc}", sequence.name) from None
     n = sequence.num_frames
     boxes = np.full((n, 4), np.nan)
     times = np.zeros(n)
     scores = np.zeros(n)
-    first = sequence.frame(0)
-    recorder = FlightRecorder(record_path, {
-        "image_size": [int(first.shape[1]), int(first.shape[0])], "tracker": tracker_name,
-        "source": f"benchmark sequence {sequence.name} (open loop through the link)", "scenario": None,
-        "personality": "ardupilot", "connect": None, "control_config": config_to_dict(control)})
-    loop = FollowLoop(tracker, Follower(control), link=link, config=LoopConfig(prior_policy="never"),
-                      recorder=recorder)
-    t0_sim = mock.sim_time_s
-    ended = "end of sequence"
-    try:
-        t = time.perf_counter()
-        if not loop.select_target(Frame(0, 0.0, first, time.monotonic()), sequence.init_box, "benchmark ground truth"):
-            raise TrackerInputError(f"the tracker rejected the init box {sequence.init_box}")
-        times[0], boxes[0], scores[0] = time.perf_counter() - t, sequence.init_box, 1.0
-        for i in range(1, n):
-            t_s = i / sequence.fps
-            advance_mock(mock, t0_sim + t_s)
-            image = sequence.frame(i)
-            gt = sequence.ground_truth[i]
-            truth = {"box_xywh": gt.tolist() if sequence.valid[i] else None}
-            step = loop.process(Frame(i, t_s, image, capture_monotonic_s=time.monotonic(), truth=truth))
-            times[i] = step.latency_ms["tracker"] / 1e3
-            if step.track is not None:
-                boxes[i], scores[i] = step.track.box_xywh, step.track.score
-    except BaseException:
-        ended = "interrupted"
-        raise
-    finally:
-        loop.shutdown((n - 1) / sequence.fps, f"benchmark replay ended: {ended}")
-        mock.run_until(None)
-        recorder.close(ended)
-        received = mock.setpoints_since(t0_sim)
-        link.close()
-        mock.stop()
+    with contextlib.ExitStack() as stack:  # closes the link, then stops the mock
+        try:
+            mock, link = stack.enter_context(_airborne_vehicle(config, control, height_m, pitch_deg))
+        except LinkError as exc:
+            raise DatasetError(f"sequence {sequence.name}: --through-link: {exc}", sequence.name) from None
+        first = sequence.frame(0)
+        header = RecordHeader(image_size=(int(first.shape[1]), int(first.shape[0])), tracker=tracker_name,
+                              source=f"benchmark sequence {sequence.name} (open loop through the link)",
+                              control=control, personality="ardupilot")
+        session = FollowSession(tracker, header, link, loop_config=LoopConfig(prior_policy="never"),
+                                record_path=record_path)
+        loop = session.loop
+        t0_sim = mock.sim_time_s
+        ended = "end of sequence"
+        try:
+            t = time.perf_counter()
+            if not loop.select_target(Frame(0, 0.0, first, time.monotonic()), sequence.init_box,
+                                      "benchmark ground truth"):
+                raise TrackerInputError(f"the tracker rejected the init box {sequence.init_box}")
+            times[0], boxes[0], scores[0] = time.perf_counter() - t, sequence.init_box, 1.0
+            for i in range(1, n):
+                t_s = i / sequence.fps
+                advance_mock(mock, t0_sim + t_s)
+                image = sequence.frame(i)
+                gt = sequence.ground_truth[i]
+                truth = {"box_xywh": gt.tolist() if sequence.valid[i] else None}
+                step = loop.process(Frame(i, t_s, image, capture_monotonic_s=time.monotonic(), truth=truth))
+                times[i] = step.latency_ms["tracker"] / 1e3
+                if step.track is not None:
+                    boxes[i], scores[i] = step.track.box_xywh, step.track.score
+        except BaseException:
+            ended = "interrupted"
+            raise
+        finally:
+            # The paced mock runs free again after the loop's brake, so it applies it.
+            session.end((n - 1) / sequence.fps, ended, f"benchmark replay ended: {ended}",
+                        then=lambda: mock.run_until(None))
+            received = mock.setpoints_since(t0_sim)
     stats = control_stats(record_path, sequence.fps, len(received), sum(1 for s in received if s.applied))
     return boxes, times, scores, stats
 

@@ -30,6 +30,7 @@ from typing import Any, Callable, Optional, Sequence
 import numpy as np
 
 from app.mavlink._pymavlink import mav
+from sim_replay.loopback import free_port
 
 _INT_RANGES = {"int8_t": (-128, 127), "uint8_t": (0, 255), "int16_t": (-32768, 32767), "uint16_t": (0, 65535),
                "int32_t": (-2 ** 31, 2 ** 31 - 1), "uint32_t": (0, 2 ** 32 - 1),
@@ -148,12 +149,6 @@ class _Sender:
         self.sock.close()
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 # ----------------------------------------------------------------------------------------------- the mock
 def mock_frames(gen: HostileFrames, n: int, commands: Sequence[int]) -> tuple[list[bytes], dict[str, int]]:
     """``n`` hostile frames for the mock: mostly commands (those it handles, sometimes any number)."""
@@ -209,7 +204,7 @@ def fuzz_mock(n_frames: int, seed: int = 0, personality: str = "ardupilot") -> F
     """Send ``n_frames`` hostile frames to a mock flying in the follow mode; check it survives intact."""
     from sim_replay.mock_autopilot import MockAutopilot, MockConfig
 
-    port = _free_port()
+    port = free_port()
     mock = MockAutopilot(MockConfig(personality=personality, listen=(f"udpin:127.0.0.1:{port}",), speedup=4.0,
                                     start_armed_in_air_alt_m=10.0,
                                     start_mode="GUIDED" if personality == "ardupilot" else "HOLD")).start()
@@ -339,7 +334,7 @@ def fuzz_follow_loop(n_frames: int, seed: int = 0, frames_per_s: float = 30.0) -
     from sim_replay.mock_autopilot import MockAutopilot, MockConfig
     from tracker.factory import create_tracker
 
-    port = _free_port()
+    port = free_port()
     mock = MockAutopilot(MockConfig(listen=(f"udpin:127.0.0.1:{port}",), speedup=4.0, start_armed_in_air_alt_m=10.0,
                                     start_mode="GUIDED")).start()
     link: Optional[AutopilotLink] = None

@@ -46,8 +46,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     from app.commands.track import parse_box
-    from app.flight_record import FlightRecorder
-    from app.follow_loop import FollowLoop, LoopConfig
+    from app.flight_record import RecordHeader
+    from app.follow_session import FollowSession
     from app.link_setup import link_config_for
     from app.live_sources import open_live_source
     from app.mavlink.config import CameraTrackingConfig, SigningConfig
@@ -56,8 +56,7 @@ def run(args: argparse.Namespace) -> int:
     from app.mavlink.signing import load_signing_key
     from app.output_paths import check_output_file, check_video_file
     from control.config import ControlConfig
-    from control.config_io import config_to_dict, load_config
-    from control.follow import Follower
+    from control.config_io import load_config
     from tracker.factory import build_tracker
 
     # Every user input is checked before any thread or native resource (camera reader, socket) exists: an
@@ -99,24 +98,23 @@ def run(args: argparse.Namespace) -> int:
         stop.set()
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    recorder = None
-    video = None
-    loop: Optional[FollowLoop] = None
+    session: Optional[FollowSession] = None
     t_last = 0.0
+
+    def close_io() -> None:
+        link.close()
+        source.close()
+
     try:
         first = source.read(timeout_s=10.0)
         if first is None:
             raise UserError(f"no frame from {source.description} within 10 s")
         h, w = first.image.shape[:2]
-        if args.record:
-            recorder = FlightRecorder(args.record, {"image_size": [w, h], "tracker": tracker_name,
-                                                    "source": source.description, "scenario": None,
-                                                    "connect": args.connect, "control_config": config_to_dict(control)})
-        if args.video:
-            from app.annotate import AnnotatedVideoWriter
-
-            video = AnnotatedVideoWriter(args.video, args.fps, (w, h))
-        loop = FollowLoop(tracker, Follower(control), link=link, config=LoopConfig(), recorder=recorder, video=video)
+        header = RecordHeader(image_size=(w, h), tracker=tracker_name, source=source.description, control=control,
+                              connect=args.connect)
+        session = FollowSession(tracker, header, link, record_path=args.record, video_path=args.video,
+                                video_fps=args.fps)
+        loop = session.loop
         if init_box is not None:
             if not loop.select_target(first, init_box):
                 raise UserError(f"--init-box {args.init_box} was rejected for the first frame ({w}x{h})")
@@ -138,14 +136,13 @@ def run(args: argparse.Namespace) -> int:
     finally:
         for s, h in old.items():
             signal.signal(s, h)
-        if loop is not None:
-            loop.shutdown(t_last, f"app stopping: {reason['text']}")
-        link.close()
-        source.close()
-        if recorder is not None:
-            recorder.close(reason["text"], dropped_frames=source.dropped)
-        if video is not None:
-            video.close()
-    print(f"sglafollow run: stopped ({reason['text']}); {loop.frames if loop else 0} frames, "
-          f"{source.dropped} dropped, {loop.setpoints_sent if loop else 0} setpoints sent", file=sys.stderr)
+        if session is not None:
+            # The link and the camera close after the brake and before the footer (its final drop count).
+            session.end(t_last, reason["text"], f"app stopping: {reason['text']}", then=close_io,
+                        dropped_frames=lambda: source.dropped)
+        else:
+            close_io()
+    loop = session.loop
+    print(f"sglafollow run: stopped ({reason['text']}); {loop.frames} frames, "
+          f"{source.dropped} dropped, {loop.setpoints_sent} setpoints sent", file=sys.stderr)
     return 0

@@ -1,7 +1,6 @@
 """Helpers of the MAVLink tests: free loopback ports, the mock autopilot, the app's link, a fake GCS."""
 from __future__ import annotations
 
-import socket
 import time
 from typing import Any, Callable
 
@@ -10,15 +9,10 @@ import pytest
 from app.mavlink._pymavlink import mavutil
 from app.mavlink.config import LinkConfig
 from app.mavlink.link import AutopilotLink
+from sim_replay.loopback import free_port
 from sim_replay.mock_autopilot import MockAutopilot, MockConfig
 
 SPEEDUP = 4.0
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def wait_until(predicate: Callable[[], Any], timeout_s: float = 10.0, what: str = "condition") -> Any:
@@ -39,7 +33,7 @@ class Harness:
         self._closers: list[Callable[[], None]] = []
 
     def mock(self, personality: str, n_ports: int = 1, **kw: Any) -> tuple[MockAutopilot, list[int]]:
-        ports = [free_udp_port() for _ in range(n_ports)]
+        ports = [free_port() for _ in range(n_ports)]
         kw.setdefault("speedup", SPEEDUP)
         mock = MockAutopilot(MockConfig(personality=personality, listen=tuple(f"udpin:127.0.0.1:{p}" for p in ports),
                                         **kw)).start()

@@ -12,7 +12,8 @@ from app.mavlink.errors import CommandRejected, DiscoveryTimeout, LinkConfigErro
 from app.mavlink.link import AutopilotLink
 from app.mavlink.modes import AutopilotKind
 
-from mavlink_helpers import free_udp_port, wait_until
+from sim_replay.loopback import free_port
+from mavlink_helpers import wait_until
 
 PERSONALITIES = ["ardupilot", "px4"]
 
@@ -45,7 +46,7 @@ def test_discovery_modes_streams_and_telemetry(harness, personality):
 
 
 def test_discovery_timeout_names_the_url():
-    port = free_udp_port()
+    port = free_port()
     with pytest.raises(DiscoveryTimeout, match=f"127.0.0.1:{port}"):
         AutopilotLink.connect(f"udpout:127.0.0.1:{port}", LinkConfig(discovery_timeout_s=0.5))
 

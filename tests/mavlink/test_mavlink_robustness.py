@@ -12,7 +12,8 @@ from app.mavlink.config import CameraTrackingConfig, LinkConfig, SigningConfig
 from app.mavlink.errors import LinkConfigError
 from app.mavlink.link import AutopilotLink
 
-from mavlink_helpers import free_udp_port, recv_type, wait_until
+from sim_replay.loopback import free_port
+from mavlink_helpers import recv_type, wait_until
 
 
 def _frames(rng: random.Random, n: int) -> list[bytes]:
@@ -38,7 +39,7 @@ def _frames(rng: random.Random, n: int) -> list[bytes]:
 
 
 def test_fuzz_receiving_socket_never_crashes(harness):
-    port = free_udp_port()
+    port = free_port()
     link = AutopilotLink(LinkConfig(url=f"udpin:127.0.0.1:{port}", camera_tracking=CameraTrackingConfig(
         gcs_system_ids=(1,))))
     link.start()
@@ -95,7 +96,7 @@ def test_signing_accepts_signed_and_rejects_unsigned_or_wrong(harness, tmp_path)
 def test_signing_rejects_at_app_level(harness, tmp_path):
     key_file = tmp_path / "k.key"
     key_file.write_text(bytes(range(32)).hex())
-    port = free_udp_port()
+    port = free_port()
     link = AutopilotLink(LinkConfig(url=f"udpin:127.0.0.1:{port}", signing=SigningConfig(key_file=str(key_file))))
     link.start()
     try:

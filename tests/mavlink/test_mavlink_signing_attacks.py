@@ -18,7 +18,8 @@ from app.mavlink.config import CameraTrackingConfig, LinkConfig, SigningConfig
 from app.mavlink.link import AutopilotLink
 from app.mavlink.signing import check_signature_verify_first, signing_timestamp_now
 
-from mavlink_helpers import free_udp_port, recv_type, wait_until
+from sim_replay.loopback import free_port
+from mavlink_helpers import recv_type, wait_until
 
 KEY = bytes(range(32))
 HUGE_TIMESTAMP = 2 ** 48 - 10
@@ -135,7 +136,7 @@ def test_unsigned_v1_wrong_key_stale_and_replayed_frames_are_dropped(tmp_path):
 
     key_file = tmp_path / "k.key"
     key_file.write_text(KEY.hex())
-    port = free_udp_port()
+    port = free_port()
     link = AutopilotLink(LinkConfig(url=f"udpin:127.0.0.1:{port}", signing=SigningConfig(key_file=str(key_file)),
                                     camera_tracking=CameraTrackingConfig(gcs_system_ids=(255,))))
     link.start()

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import json
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -13,6 +12,7 @@ import pytest
 
 from app.cli import main
 from app.flight_record import read_record
+from sim_replay.loopback import free_port
 from sim_replay.mock_autopilot import MockAutopilot, MockConfig
 from sim_replay.synthetic.open_loop import render_sequence
 from sim_replay.synthetic.scenario import load_scenario
@@ -114,12 +114,6 @@ def test_replay_malformed_scenario_file(tmp_path, capsys):
     assert "targets[0].speed: unknown key (did you mean 'targets[0].speeds'?)" in capsys.readouterr().err
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.mark.slow
 def test_run_follows_from_a_video_and_shuts_down_cleanly_on_sigterm(tmp_path):
     """The onboard command against the mock (already flying in GUIDED), a real video file as camera, the
@@ -130,7 +124,7 @@ def test_run_follows_from_a_video_and_shuts_down_cleanly_on_sigterm(tmp_path):
     for f in seq.frames:
         w.write(cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
     w.release()
-    port = _free_port()
+    port = free_port()
     mock = MockAutopilot(MockConfig(personality="ardupilot", listen=(f"udpin:127.0.0.1:{port}",),
                                     start_armed_in_air_alt_m=25.0, start_mode="GUIDED")).start()
     try:

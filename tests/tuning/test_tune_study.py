@@ -97,9 +97,9 @@ def test_run_accepts_the_best_configuration(poor_study, scenario_files, tmp_path
     frames.mkdir()
     for i, f in enumerate(seq.frames):
         cv2.imwrite(str(frames / f"{i:04d}.png"), cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
-    from sim_replay.closed_loop import free_udp_port
+    from sim_replay.loopback import free_port
 
-    port = free_udp_port()
+    port = free_port()
     mock = MockAutopilot(MockConfig(personality="ardupilot", listen=(f"udpin:127.0.0.1:{port}",),
                                     start_armed_in_air_alt_m=15.0, start_mode="GUIDED")).start()
     try:
