@@ -328,87 +328,84 @@ def fuzz_follow_loop(n_frames: int, seed: int = 0, frames_per_s: float = 30.0) -
     from app.follow_loop import FollowLoop
     from app.frame_sources import Frame
     from app.mavlink.config import CameraTrackingConfig, LinkConfig
-    from app.mavlink.link import AutopilotLink
     from control.config import ControlConfig
     from control.follow import Follower
-    from sim_replay.mock_autopilot import MockAutopilot, MockConfig
+    from sim_replay.loopback import loopback_vehicle
+    from sim_replay.mock_autopilot import MockConfig
     from tracker.factory import create_tracker
 
-    port = free_port()
-    mock = MockAutopilot(MockConfig(listen=(f"udpin:127.0.0.1:{port}",), speedup=4.0, start_armed_in_air_alt_m=10.0,
-                                    start_mode="GUIDED")).start()
-    link: Optional[AutopilotLink] = None
     stop = threading.Event()
     errors: list[str] = []
     t0 = time.monotonic()
-    try:
-        link = AutopilotLink.connect(f"udpout:127.0.0.1:{port}", LinkConfig(
-            discovery_timeout_s=10.0, camera_tracking=CameraTrackingConfig(gcs_system_ids=(255,))))
-        loop = FollowLoop(create_tracker("mil"), Follower(ControlConfig()), link=link)
-        scene = _scene(seed)
-        frames_done = [0]
+    mock_config = MockConfig(speedup=4.0, start_armed_in_air_alt_m=10.0, start_mode="GUIDED")
 
-        def run_loop() -> None:
-            start = time.monotonic()
-            i = 0
-            try:
-                loop.select_target(Frame(0, 0.0, scene(0), capture_monotonic_s=time.monotonic()), (140, 100, 40, 40))
-                while not stop.is_set():
-                    now = time.monotonic()
-                    loop.process(Frame(i, now - start, scene(i), capture_monotonic_s=now))
-                    i += 1
-                    frames_done[0] = i
-                    time.sleep(max(0.0, start + i / frames_per_s - time.monotonic()))
-            except Exception as exc:  # the invariant under test: this must never happen
-                errors.append(f"follow loop raised {type(exc).__name__}: {exc}")
+    def link_config(url: str) -> LinkConfig:
+        return LinkConfig(url=url, discovery_timeout_s=10.0, camera_tracking=CameraTrackingConfig(gcs_system_ids=(255,)))
 
-        worker = threading.Thread(target=run_loop, name="fuzz-follow-loop", daemon=True)
-        worker.start()
-        deadline = time.monotonic() + 10.0
-        while not link.following and time.monotonic() < deadline and not errors:
-            time.sleep(0.05)
-        following_before = link.following
-        app_port = link._conn.port.getsockname()[1]
-        gen = HostileFrames(seed)
-        frames, counts = loop_frames(gen, n_frames)
-        received0 = link.stats.messages_received + link.stats.bad_data
-        sender = _Sender(app_port)
-        sender.send_paced(frames, batch=5)  # about 500 frames/s while the loop runs at 30 frames/s
-        sender.close()
-        end = time.monotonic() + 10.0
-        while link.stats.messages_received + link.stats.bad_data - received0 < 0.9 * n_frames and time.monotonic() < end:
-            time.sleep(0.05)
-        time.sleep(0.5)
-        stop.set()
-        worker.join(timeout=10.0)
-        report = FuzzReport("app link in a running follow loop", n_frames, counts, 0.0,
-                            handled=link.stats.messages_received + link.stats.bad_data - received0,
-                            rejected=link.camera_tracking.denied_commands, setpoints_checked=len(link.sent_setpoints))
-        report.problems += errors
-        if not following_before:
-            report.problems.append("the loop was not following before the fuzz (nothing tested)")
-        if worker.is_alive():
-            report.problems.append("follow loop hung")
-        if link._thread is None or not link._thread.is_alive():
-            report.problems.append("link I/O thread died")
-        if link.stats.receive_errors:
-            report.problems.append(f"link: {link.stats.receive_errors} errors while handling messages")
-        if report.handled < 0.9 * n_frames:
-            report.problems.append(f"link: only {report.handled} of {n_frames} frames were received")
-        report.problems += _setpoint_problems(list(link.sent_setpoints), link.cfg.limits, "link")
-        applied = [s for s in mock.setpoint_log if s.source == (1, 191)]
-        for s in applied:
-            if not all(math.isfinite(v) for v in (*s.velocity_ned_m_s, s.yaw_rate_rad_s)):
-                report.problems.append(f"mock received a non-finite setpoint from the app: {s}")
-                break
-        report.problems += _mock_problems(mock)
-        report.seconds = time.monotonic() - t0
-        return report
-    finally:
-        stop.set()
-        if link is not None:
-            link.close()
-        mock.stop()
+    with loopback_vehicle(mock_config, link_config) as (mock, link):
+        try:
+            loop = FollowLoop(create_tracker("mil"), Follower(ControlConfig()), link=link)
+            scene = _scene(seed)
+            frames_done = [0]
+
+            def run_loop() -> None:
+                start = time.monotonic()
+                i = 0
+                try:
+                    loop.select_target(Frame(0, 0.0, scene(0), capture_monotonic_s=time.monotonic()), (140, 100, 40, 40))
+                    while not stop.is_set():
+                        now = time.monotonic()
+                        loop.process(Frame(i, now - start, scene(i), capture_monotonic_s=now))
+                        i += 1
+                        frames_done[0] = i
+                        time.sleep(max(0.0, start + i / frames_per_s - time.monotonic()))
+                except Exception as exc:  # the invariant under test: this must never happen
+                    errors.append(f"follow loop raised {type(exc).__name__}: {exc}")
+
+            worker = threading.Thread(target=run_loop, name="fuzz-follow-loop", daemon=True)
+            worker.start()
+            deadline = time.monotonic() + 10.0
+            while not link.following and time.monotonic() < deadline and not errors:
+                time.sleep(0.05)
+            following_before = link.following
+            app_port = link._conn.port.getsockname()[1]
+            gen = HostileFrames(seed)
+            frames, counts = loop_frames(gen, n_frames)
+            received0 = link.stats.messages_received + link.stats.bad_data
+            sender = _Sender(app_port)
+            sender.send_paced(frames, batch=5)  # about 500 frames/s while the loop runs at 30 frames/s
+            sender.close()
+            end = time.monotonic() + 10.0
+            while link.stats.messages_received + link.stats.bad_data - received0 < 0.9 * n_frames and time.monotonic() < end:
+                time.sleep(0.05)
+            time.sleep(0.5)
+            stop.set()
+            worker.join(timeout=10.0)
+            report = FuzzReport("app link in a running follow loop", n_frames, counts, 0.0,
+                                handled=link.stats.messages_received + link.stats.bad_data - received0,
+                                rejected=link.camera_tracking.denied_commands, setpoints_checked=len(link.sent_setpoints))
+            report.problems += errors
+            if not following_before:
+                report.problems.append("the loop was not following before the fuzz (nothing tested)")
+            if worker.is_alive():
+                report.problems.append("follow loop hung")
+            if link._thread is None or not link._thread.is_alive():
+                report.problems.append("link I/O thread died")
+            if link.stats.receive_errors:
+                report.problems.append(f"link: {link.stats.receive_errors} errors while handling messages")
+            if report.handled < 0.9 * n_frames:
+                report.problems.append(f"link: only {report.handled} of {n_frames} frames were received")
+            report.problems += _setpoint_problems(list(link.sent_setpoints), link.cfg.limits, "link")
+            applied = [s for s in mock.setpoint_log if s.source == (1, 191)]
+            for s in applied:
+                if not all(math.isfinite(v) for v in (*s.velocity_ned_m_s, s.yaw_rate_rad_s)):
+                    report.problems.append(f"mock received a non-finite setpoint from the app: {s}")
+                    break
+            report.problems += _mock_problems(mock)
+            report.seconds = time.monotonic() - t0
+            return report
+        finally:
+            stop.set()
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
