@@ -2,17 +2,17 @@
 
 Units are in the names: ``_s`` seconds, ``_hz`` hertz, ``_m_s`` metres per second, ``_rad_s`` radians
 per second, ``_rad`` radians, ``_m`` metres. :func:`link_config_from_mapping` turns a mapping (e.g. the
-``mavlink:`` section of a YAML file) into a :class:`LinkConfig`, rejecting unknown keys and bad values
-with a :class:`LinkConfigError` that names the key and the value.
+``mavlink:`` section of a YAML file) into a :class:`LinkConfig` with the project's one strict loader, rejecting
+unknown keys and bad values with a :class:`LinkConfigError` that names the key and the value.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from app.mavlink.errors import LinkConfigError
+from common.strict_config import build_dataclass, raise_problems
 
 #: Telemetry the link asks the autopilot to stream (message name -> rate in Hz).
 DEFAULT_STREAM_RATES_HZ: dict[str, float] = {
@@ -118,12 +118,11 @@ class LinkConfig:
         validate_link_config(self)
 
 
-_NESTED = {"limits": SetpointLimits, "gimbal": GimbalConfig, "camera_tracking": CameraTrackingConfig,
-           "signing": SigningConfig}
+_PREFIX = "mavlink config: "
 
 
 def _fail(key: str, value: object, why: str) -> LinkConfigError:
-    return LinkConfigError(f"mavlink config: {key} = {value!r}: {why}")
+    return LinkConfigError(f"{_PREFIX}{key} = {value!r}: {why}")
 
 
 def _check_positive(where: str, obj: object, names: tuple[str, ...], allow_zero: bool = False) -> None:
@@ -191,29 +190,18 @@ def validate_link_config(cfg: LinkConfig) -> None:
     _check_id("signing.link_id", s.link_id, low=0)
 
 
-def _from_mapping(cls: type, data: Mapping[str, Any], where: str) -> Any:
-    if not isinstance(data, Mapping):
-        raise _fail(where.rstrip(".") or "mavlink", data, "must be a mapping")
-    known = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise _fail(f"{where}{unknown[0]}", data[unknown[0]], f"unknown key; known keys: {sorted(known)}")
-    kwargs: dict[str, Any] = {}
-    for key, value in data.items():
-        nested = _NESTED.get(key) if cls is LinkConfig else None
-        if nested is not None:
-            kwargs[key] = _from_mapping(nested, value, f"{where}{key}.")
-        elif key == "stream_rates_hz":
-            merged = dict(DEFAULT_STREAM_RATES_HZ)
-            if not isinstance(value, Mapping):
-                raise _fail(key, value, "must be a mapping MESSAGE_NAME -> Hz")
-            merged.update(value)
-            kwargs[key] = merged
-        else:
-            kwargs[key] = value
-    return cls(**kwargs)
-
-
 def link_config_from_mapping(data: Mapping[str, Any]) -> LinkConfig:
-    """Build and validate a :class:`LinkConfig` from a mapping (unknown keys are an error)."""
-    return _from_mapping(LinkConfig, data, "")
+    """Build and validate a :class:`LinkConfig` from a mapping with the project's strict loader
+    (:mod:`common.strict_config`): unknown keys and wrongly typed values are errors, and keys left out keep their
+    defaults; ``stream_rates_hz`` entries are added to the default rates. Raises :class:`LinkConfigError` with
+    one line ``mavlink config: <key>: <problem>`` per problem (the value checks of :func:`validate_link_config`
+    report the first bad value)."""
+    if isinstance(data, Mapping) and isinstance(data.get("stream_rates_hz"), Mapping):
+        data = {**data, "stream_rates_hz": {**DEFAULT_STREAM_RATES_HZ, **data["stream_rates_hz"]}}
+    problems: list[str] = []
+    try:
+        cfg = build_dataclass(LinkConfig, data, "", problems)
+    except LinkConfigError as exc:  # a value check in LinkConfig.__post_init__
+        problems.append(str(exc).removeprefix(_PREFIX))
+    raise_problems(problems, _PREFIX.rstrip(": "), LinkConfigError)
+    return cfg

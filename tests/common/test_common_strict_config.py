@@ -159,3 +159,18 @@ def test_every_domain_loads_through_the_shared_loader(tmp_path):
     f.write_text("[pruning]\npercentile = 'x'\n")
     with pytest.raises(ObjectiveError, match=r"pruning\.percentile: 'x' has the wrong type \(expected a number\)"):
         load_objective(f, CLOSED_LOOP_METRICS)
+
+
+def test_the_link_configuration_loads_through_the_shared_loader():
+    from app.mavlink.config import DEFAULT_STREAM_RATES_HZ, link_config_from_mapping
+    from app.mavlink.errors import LinkConfigError
+
+    with pytest.raises(LinkConfigError) as e:
+        link_config_from_mapping({"urll": "udpin:0.0.0.0:14550", "gimbal": {"protocl": "v2"}, "baud": "fast"})
+    assert str(e.value).splitlines() == [
+        "mavlink config: urll: unknown key (did you mean 'url'?)",
+        "mavlink config: gimbal.protocl: unknown key (did you mean 'gimbal.protocol'?)",
+        "mavlink config: baud: 'fast' has the wrong type (expected an integer)"]
+    cfg = link_config_from_mapping({"limits": {"max_up_speed_m_s": 2}, "stream_rates_hz": {"ATTITUDE": 5}})
+    assert cfg.limits.max_up_speed_m_s == 2.0 and cfg.limits.max_horizontal_speed_m_s == 5.0
+    assert cfg.stream_rates_hz == {**DEFAULT_STREAM_RATES_HZ, "ATTITUDE": 5}
