@@ -32,56 +32,58 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _link(url: str, target_system: int):
+def link_config(url: str, target_system: int):
+    """The calibration's link: the replay's telemetry rates, and no brake on a missing setpoint (the loss step
+    measures what the autopilot does on its own)."""
     from app.commands.control_options import simulation_base_config
-    from app.errors import UserError
     from app.link_setup import link_config_for
-    from app.mavlink.errors import LinkError
-    from app.mavlink.link import AutopilotLink
     from sim_replay.closed_loop import REPLAY_STREAM_RATES_HZ
 
-    control = simulation_base_config(None)
-    # No brake on a missing setpoint (the loss step measures what the autopilot does on its own).
-    cfg = link_config_for(url, control, stream_rates_hz=dict(REPLAY_STREAM_RATES_HZ), setpoint_timeout_s=120.0,
-                          discovery_timeout_s=30.0, link_timeout_s=3.0, target_system=target_system)
-    try:
-        return AutopilotLink.connect(url, cfg)
-    except LinkError as exc:
-        raise UserError(f"cannot connect to the vehicle at {url}: {exc}") from None
+    return link_config_for(url, simulation_base_config(None), stream_rates_hz=dict(REPLAY_STREAM_RATES_HZ),
+                           setpoint_timeout_s=120.0, discovery_timeout_s=30.0, link_timeout_s=3.0,
+                           target_system=target_system)
 
 
-def _measure(url: str, target_system: int, label: str):
-    from app.errors import UserError
+def _measure(link, label: str, url: str):
     from app.mavlink.errors import LinkError
+    from common.errors import UserError
     from sim_replay.calibration import measure
 
-    link = _link(url, target_system)
     try:
-        gimbal = link.gimbal.present
-        m = measure(link, log=lambda s: print(f"  {label}: {s}", file=sys.stderr, flush=True))
+        return measure(link, log=lambda s: print(f"  {label}: {s}", file=sys.stderr, flush=True))
     except LinkError as exc:
         raise UserError(f"calibration on {label} ({url}) failed: {exc}") from None
+
+
+def _measure_vehicle(url: str, target_system: int):
+    """The measurement of the vehicle at ``url`` and whether it has a gimbal."""
+    from app.mavlink.errors import LinkError
+    from app.mavlink.link import AutopilotLink
+    from common.errors import UserError
+
+    try:
+        link = AutopilotLink.connect(url, link_config(url, target_system))
+    except LinkError as exc:
+        raise UserError(f"cannot connect to the vehicle at {url}: {exc}") from None
+    try:
+        return _measure(link, "vehicle", url), link.gimbal.present
     finally:
         link.close()
-    return m, gimbal
 
 
 def _measure_mock(personality: str, gimbal: bool):
-    from sim_replay.closed_loop import free_udp_port
-    from sim_replay.mock_autopilot import GimbalModelConfig, MockAutopilot, MockConfig
+    """The measurement of the mock of ``personality`` (calibrated dynamics), with or without a gimbal."""
+    from sim_replay.loopback import loopback_vehicle
+    from sim_replay.mock_autopilot import GimbalModelConfig, MockConfig
 
-    port = free_udp_port()
-    mock = MockAutopilot(MockConfig(personality=personality, listen=(f"udpin:127.0.0.1:{port}",), speedup=1.0,
-                                    gimbal=GimbalModelConfig(protocol="v2" if gimbal else "none"))).start()
-    try:
-        return _measure(f"udpout:127.0.0.1:{port}", 1, f"mock {personality}")[0]
-    finally:
-        mock.stop()
+    config = MockConfig(personality=personality, speedup=1.0, gimbal=GimbalModelConfig(protocol="v2" if gimbal else "none"))
+    with loopback_vehicle(config, lambda url: link_config(url, 1)) as (_, link):
+        return _measure(link, f"mock {personality}", "loopback")
 
 
 def run(args: argparse.Namespace) -> int:
-    from app.errors import UserError
     from app.output_paths import check_output_dir
+    from common.errors import UserError
     from sim_replay.calibration import compare, format_table, mock_dynamics_from
 
     out = check_output_dir(Path(args.out), "--out")
@@ -93,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
     if args.mock_only:
         mock = _measure_mock(args.mock_only, gimbal=True)
     else:
-        real, gimbal = _measure(args.connect, args.target_system, "vehicle")
+        real, gimbal = _measure_vehicle(args.connect, args.target_system)
         result["vehicle"] = real.to_dict()
         result["suggested_keys"] = mock_dynamics_from(real)
         if not args.no_mock:

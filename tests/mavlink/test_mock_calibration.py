@@ -6,10 +6,10 @@ import math
 
 import pytest
 
-from app.commands.calibrate_mock import _link
+from app.commands.calibrate_mock import link_config
 from sim_replay.calibration import CalibrationPlan, Measurement, compare, format_table, measure, mock_dynamics_from
-from sim_replay.closed_loop import free_udp_port
-from sim_replay.mock_autopilot import GimbalModelConfig, MockAutopilot, MockConfig
+from sim_replay.loopback import loopback_vehicle
+from sim_replay.mock_autopilot import GimbalModelConfig, MockConfig
 from sim_replay.mock_autopilot.config import CALIBRATED_DYNAMICS, calibrated_dynamics
 
 
@@ -39,17 +39,11 @@ def test_suggested_keys_reproduce_the_measured_drag() -> None:
 @pytest.mark.slow
 def test_measure_recovers_the_mocks_own_dynamics() -> None:
     # The calibration flown over UDP against the mock whose dynamics are known: what it measures must be them.
-    port = free_udp_port()
     dyn = calibrated_dynamics("ardupilot")
-    mock = MockAutopilot(MockConfig(personality="ardupilot", listen=(f"udpin:127.0.0.1:{port}",), speedup=1.0,
-                                    gimbal=GimbalModelConfig(protocol="none"))).start()
-    link = _link(f"udpout:127.0.0.1:{port}", 1)
-    try:
+    config = MockConfig(personality="ardupilot", speedup=1.0, gimbal=GimbalModelConfig(protocol="none"))
+    with loopback_vehicle(config, lambda url: link_config(url, 1)) as (_, link):
         m = measure(link, CalibrationPlan(height_m=5.0, step_hold_s=7.0, stop_hold_s=4.0, yaw_hold_s=2.5,
                                           loss_watch_s=6.0))
-    finally:
-        link.close()
-        mock.stop()
     assert m.takeoff_disarmed_refused is True
     assert m.velocity_steady_m_s == pytest.approx(5.0, abs=0.3)
     assert m.drag_per_s == pytest.approx(dyn.drag_per_s, abs=0.06)
