@@ -115,6 +115,19 @@ class FramingConfig:
         35.0, "deg", "The tilt the guard plans with is bounded to this either way (the autopilot's own angle limit).",
         gt=1.0, le=80.0,
     )
+    max_height_offset_m: float = param(
+        0.0, "m", "Framing by height: while the box's top edge is within comfort_deg of the top margin the follow "
+        "height rises (a steeper view brings a receding target down in the image), up to this much above "
+        "height.desired_height_m; it comes back down while the box's bottom edge is within comfort_deg of the "
+        "bottom margin. 0 = off. The height limits still apply.", ge=0.0, le=100.0,
+    )
+    height_offset_rate_m_s: float = param(
+        1.0, "m/s", "Framing by height: how fast the height offset changes at most.", gt=0.0, le=10.0,
+    )
+    comfort_deg: float = param(
+        6.0, "deg", "Framing by height: the band inside the margins in which the height offset moves.", gt=0.0,
+        le=45.0,
+    )
 
     @property
     def margin_rad(self) -> float:
@@ -123,6 +136,10 @@ class FramingConfig:
     @property
     def max_tilt_rad(self) -> float:
         return math.radians(self.max_tilt_deg)
+
+    @property
+    def comfort_rad(self) -> float:
+        return math.radians(self.comfort_deg)
 
 
 class _AngularLoopRadians:

@@ -230,9 +230,10 @@ class HeightController:
     def reset(self) -> None:
         self.pid.reset()
 
-    def update(self, height_agl_m: float, dt_s: float, scale: float = 1.0) -> float:
-        """Down speed (m/s, NED convention: negative = climb)."""
+    def update(self, height_agl_m: float, dt_s: float, scale: float = 1.0, offset_m: float = 0.0) -> float:
+        """Down speed (m/s, NED convention: negative = climb) holding ``desired_height_m + offset_m`` (m)."""
         if not self.config.height.enabled:
             return 0.0
-        climb = self.pid.update(self.config.height.desired_height_m, height_agl_m, dt_s, self.pid.output_limit * scale)
+        desired = self.config.height.desired_height_m + offset_m
+        climb = self.pid.update(desired, height_agl_m, dt_s, self.pid.output_limit * scale)
         return -climb

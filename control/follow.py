@@ -32,7 +32,7 @@ from control.controllers import (
     TargetGeometry,
     YawRateController,
 )
-from control.framing import FramingBound, framing_bound
+from control.framing import FramingBound, FramingHeight, framing_bound
 from control.limits import SafetyLimits
 from control.motion_estimates import TargetMotion, TargetMotionEstimate, VehicleMotion
 from control.search import YawSearch
@@ -117,6 +117,8 @@ class Follower:
         #: The fixed-camera framing guard's bound of the last step (None: not active or not constraining).
         self.last_framing: FramingBound | None = None
         self._framing_prev_vx: float | None = None  # the guard's previous output (m/s); None after engaging
+        #: Framing by height (fixed camera, ``framing.max_height_offset_m``): the follow height's offset.
+        self.framing_height = FramingHeight(cfg.framing)
 
     # ------------------------------------------------------------------ camera mount
     @property
@@ -316,6 +318,7 @@ class Follower:
         self.engage_blend.engage(t_s, start)
         self._engage_distance_m = None
         self._framing_prev_vx = None
+        self.framing_height.reset()
         if self.speed_shapers is not None:
             self.speed_shapers[0].reset(start[0])
             self.speed_shapers[1].reset(start[1])
@@ -369,7 +372,13 @@ class Follower:
         # integrator does not wind up on an output the blend holds back.
         vx, vy = self.speed.update(geometry, dt, scale * (weight if self.engage_blend.enabled else 1.0), ff_speed,
                                    desired)
-        vz = self.height.update(telemetry.height_agl_m, dt, scale)
+        framing = self.fixed_camera and self.config.framing.enabled
+        # the tilt budget of the target's box now (fixed camera), for the forward speed and the height offset
+        self.last_framing = (framing_bound(self.config.framing, box, cam, telemetry.pitch_rad,
+                                           self.vehicle_motion.body_velocity_m_s(telemetry.yaw_rad)[0])
+                             if framing else None)
+        offset = self.framing_height.update(self.last_framing, dt) if framing else 0.0
+        vz = self.height.update(telemetry.height_agl_m, dt, scale, offset)
         if weight < 1.0:
             vx, vy, vz, yaw_rate = self._engage_shape(t_s, motion, (vx, vy, vz, yaw_rate))
         if self.speed_shapers is not None:  # the shaped command never exceeds the (coasting-scaled) limit
@@ -383,9 +392,8 @@ class Follower:
         if self.yaw_shaper is not None:
             yaw_rate = self.yaw_shaper.update(yaw_rate, dt)
             yaw_rate = self.yaw_shaper.bound(self.yaw.pid.output_limit * scale)
-        self.last_framing = None
-        if self.fixed_camera and self.config.framing.enabled:
-            vx, note = self._frame_guard(vx, box, cam, telemetry, self.speed.forward_pid.output_limit * scale)
+        if framing:
+            vx, note = self._frame_guard(vx, self.last_framing, self.speed.forward_pid.output_limit * scale)
             if note:
                 reason += f" ({note})"
         if geometry.note:
@@ -401,12 +409,9 @@ class Follower:
         g = self.config.gimbal
         return g.mode if (g.pitch_enabled or g.yaw_enabled) and not self.fixed_camera else "none"
 
-    def _frame_guard(self, vx: float, box: BoxXYWH, cam: CameraIntrinsics, telemetry: VehicleTelemetry,
-                     limit: float) -> tuple[float, str]:
-        """Fixed camera: ``vx`` (m/s) within the framing bound and the speed limit; a note when the bound acted."""
-        forward, _ = self.vehicle_motion.body_velocity_m_s(telemetry.yaw_rad)
-        bound = framing_bound(self.config.framing, box, cam, telemetry.pitch_rad, forward)
-        self.last_framing = bound
+    def _frame_guard(self, vx: float, bound: FramingBound | None, limit: float) -> tuple[float, str]:
+        """Fixed camera: ``vx`` (m/s) within the framing ``bound`` and the speed limit ``limit`` (m/s); a note when
+        the bound acted."""
         if bound is None:
             self._framing_prev_vx = vx
             return vx, ""

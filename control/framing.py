@@ -104,3 +104,34 @@ def recommended_fixed_pitch_deg(height_m: float, distance_m: float, cruise_speed
     depression = math.atan2(height_m, distance_m)
     cruise_tilt = steady_tilt_rad(0.0, cruise_speed_m_s, drag_per_s)
     return -math.degrees(depression - cruise_tilt / 2.0)
+
+
+class FramingHeight:
+    """Framing by height (fixed camera): an offset (m, >= 0) added to the follow height.
+
+    A target that falls behind rises in the image of a fixed camera and no tilt can bring it back; a higher
+    viewpoint at the same distance looks at it more steeply. While the box's top edge is within
+    ``comfort_deg`` of the top margin (``room_down < comfort``) the offset grows at up to
+    ``height_offset_rate_m_s`` (in proportion to how far into the band the edge is); while the bottom edge is
+    within the band at the bottom it shrinks; it stays within ``[0, max_height_offset_m]``.
+    """
+
+    def __init__(self, config: FramingConfig) -> None:
+        self.config = config
+        self.offset_m = 0.0
+
+    def reset(self) -> None:
+        self.offset_m = 0.0
+
+    def update(self, bound: FramingBound | None, dt_s: float) -> float:
+        """The offset (m) after ``dt_s`` seconds with the box's rooms of ``bound`` (None: unchanged)."""
+        c = self.config
+        if c.max_height_offset_m <= 0.0 or bound is None or dt_s <= 0.0:
+            return self.offset_m
+        comfort = c.comfort_rad
+        if bound.room_down_rad < comfort:
+            self.offset_m += c.height_offset_rate_m_s * dt_s * min(1.0, (comfort - bound.room_down_rad) / comfort)
+        elif bound.room_up_rad < comfort:
+            self.offset_m -= c.height_offset_rate_m_s * dt_s * min(1.0, (comfort - bound.room_up_rad) / comfort)
+        self.offset_m = min(max(self.offset_m, 0.0), c.max_height_offset_m)
+        return self.offset_m

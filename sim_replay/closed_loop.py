@@ -233,6 +233,9 @@ def take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scena
     sim.wait_until(lambda t: (t.relative_alt_m or 0.0) > height - 0.5, 60.0 + 2 * height / pace)
     point_gimbal(link, scenario.vehicle.gimbal_pitch_deg, 20.0)
     if kind is AutopilotKind.PX4:
+        # PX4 ends its Takeoff mode itself (then Hold); the link offers setpoints only to an airborne vehicle,
+        # which a vehicle still taking off is not.
+        sim.wait_until(lambda t: t.mode != "TAKEOFF", 20.0 + 10.0 / pace)
         # PX4 accepts OFFBOARD only after setpoints have streamed (> 2 Hz) for about 1 s.
         if mock is not None:  # step the simulated clock so the stream is dense in simulated time
             t = mock.sim_time_s

@@ -17,14 +17,15 @@ import json
 import sys
 from pathlib import Path
 
+from app.commands.number_options import add_target_system_option, check_target_system
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("calibrate-mock", help="compare the mocked autopilot with a SITL on one command sequence",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--connect", required=True, metavar="URL",
                    help="pymavlink URL of the SITL (ArduPilot: tcp:127.0.0.1:5760; PX4: udpin:127.0.0.1:14540)")
-    p.add_argument("--target-system", type=int, default=1, metavar="ID",
-                   help="MAVLink system id of the vehicle (PX4 instance N has N + 1; default 1)")
+    add_target_system_option(p)
     p.add_argument("--out", metavar="DIR", default="results/calibration", help="output folder")
     p.add_argument("--no-mock", action="store_true", help="measure only the vehicle behind --connect")
     p.add_argument("--mock-only", metavar="PERSONALITY", choices=("ardupilot", "px4"),
@@ -88,8 +89,7 @@ def run(args: argparse.Namespace) -> int:
 
     out = check_output_dir(Path(args.out), "--out")
     out.mkdir(parents=True, exist_ok=True)
-    if args.target_system < 1 or args.target_system > 255:
-        raise UserError(f"--target-system {args.target_system}: must be 1..255")
+    check_target_system(args.target_system)
     result: dict = {"connect": None if args.mock_only else args.connect}
     real = mock = None
     if args.mock_only:

@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from app.commands.control_options import load_control_config, simulation_base_config
-from app.commands.number_options import check_positive
+from app.commands.number_options import add_target_system_option, check_positive, check_target_system
 from app.commands.replay_faults import FAULT_KINDS, fault_options
 from app.commands.tracker_options import add_tracker_options, tracker_spec
 from common.errors import UserError
@@ -40,6 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--connect", metavar="URL",
                    help="fly a running SITL or mock at this pymavlink URL instead of starting the mock "
                         "(simulation only: replay sets the follow mode, arms and takes off that vehicle)")
+    add_target_system_option(p)
     add_tracker_options(p)
     p.add_argument("--config", metavar="FILE", help="control configuration (TOML/YAML, see `sglafollow config`)")
     p.add_argument("--out", metavar="DIR", help="output folder (default results/replay/<scenario>)")
@@ -110,7 +111,8 @@ def _fly(args: argparse.Namespace, scenario) -> int:
     result = fly(scenario, tracker, tracker_name, control,
                  FlightOptions(personality=args.personality, connect=args.connect, speedup=args.speedup,
                                duration_s=args.duration, record_path=record, video_path=video,
-                               progress=not args.quiet, **faults))
+                               progress=not args.quiet, target_system=check_target_system(args.target_system),
+                               **faults))
     summary = write_report(record, out, video_path=video)
     wall = time.monotonic() - t0
     _print_summary(summary, result, wall, tracker_name, note, out)

@@ -18,7 +18,7 @@ import sys
 import threading
 from typing import Optional
 
-from app.commands.number_options import check_frame_rate
+from app.commands.number_options import add_target_system_option, check_frame_rate, check_target_system
 from app.commands.tracker_options import add_tracker_options, tracker_spec
 from common.errors import UserError
 
@@ -28,6 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--connect", required=True, metavar="URL",
                    help="autopilot connection (pymavlink URL: udpin:HOST:PORT, udpout:, tcp:, /dev/ttyX,BAUD)")
+    add_target_system_option(p)
     p.add_argument("--source", required=True, metavar="SRC",
                    help="camera: device index, video file, rtsp:// URL, GStreamer pipeline, image folder/pattern")
     p.add_argument("--config", metavar="FILE", help="control configuration (TOML/YAML, see `sglafollow config`)")
@@ -76,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
     if args.signing_key:
         extra["signing"] = SigningConfig(key_file=args.signing_key)
         load_signing_key(args.signing_key)  # a missing or malformed key file fails here
-    link_config = link_config_for(args.connect, control, **extra)
+    link_config = link_config_for(args.connect, control, target_system=check_target_system(args.target_system), **extra)
     spec = tracker_spec(args)
     if spec.note:
         logging.getLogger("sglafollow").warning(spec.note)

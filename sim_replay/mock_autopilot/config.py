@@ -46,6 +46,9 @@ class DynamicsConfig:
     #: Linear drag (1/s): at steady horizontal speed v the airframe holds a tilt of atan(drag_per_s * v / g)
     #: against it (reported attitude only; the velocity response is the first-order model above).
     drag_per_s: float = 0.0
+    #: The horizontal speed the vehicle settles at, as a fraction of the commanded one (PX4 SIH flies 10-20 %
+    #: below its command against its drag within the 10 s of a calibration step; 1 = exact tracking).
+    steady_speed_ratio: float = 1.0
 
 
 #: Dynamics that reproduce each autopilot's SITL build, measured by ``sglafollow calibrate-mock``
@@ -53,8 +56,8 @@ class DynamicsConfig:
 CALIBRATED_DYNAMICS: dict[str, dict[str, float]] = {
     "ardupilot": {"velocity_time_constant_s": 1.3, "max_horizontal_accel_m_s2": 3.5, "drag_per_s": 0.40,
                   "yaw_rate_time_constant_s": 0.3},
-    "px4": {"velocity_time_constant_s": 1.0, "max_horizontal_accel_m_s2": 5.0, "drag_per_s": 0.98,
-            "yaw_rate_time_constant_s": 0.45},
+    "px4": {"velocity_time_constant_s": 0.9, "max_horizontal_accel_m_s2": 7.0, "drag_per_s": 0.98,
+            "yaw_rate_time_constant_s": 0.45, "steady_speed_ratio": 0.88},
 }
 
 

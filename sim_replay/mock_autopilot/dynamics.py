@@ -72,6 +72,8 @@ class MultirotorModel:
         s, c = self.state, self.cfg
         v = s.velocity_ned_m_s
         tv = list(self.target_velocity_ned_m_s)
+        tv[0] *= c.steady_speed_ratio
+        tv[1] *= c.steady_speed_ratio
         if not armed:
             tv = [0.0, 0.0, max(tv[2], 0.0)]
         tau = max(c.velocity_time_constant_s, dt)

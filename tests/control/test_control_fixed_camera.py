@@ -143,3 +143,25 @@ def test_the_guard_holds_and_does_not_ratchet_down_when_the_vehicle_flies_below_
         speed = 0.9 * vx  # the autopilot's steady deficit
     held = outputs[20:]
     assert min(held) > 0.5 and max(held) - min(held) < 0.05, outputs
+
+
+def test_framing_by_height_climbs_for_a_box_near_the_top_and_comes_back_down() -> None:
+    from control.framing import FramingBound, FramingHeight
+
+    cfg = replace(CFG, max_height_offset_m=8.0, height_offset_rate_m_s=2.0, comfort_deg=6.0)
+    h = FramingHeight(cfg)
+    crowded_top = FramingBound(0.0, 1.0, room_down_rad=math.radians(0.0), room_up_rad=math.radians(20.0))
+    for _ in range(100):
+        h.update(crowded_top, 0.1)
+    assert h.offset_m == pytest.approx(8.0)  # 2 m/s for 10 s, bounded at 8 m
+    centred = FramingBound(0.0, 1.0, room_down_rad=math.radians(12.0), room_up_rad=math.radians(12.0))
+    assert h.update(centred, 1.0) == pytest.approx(8.0)  # nothing crowded: the offset holds
+    crowded_bottom = FramingBound(0.0, 1.0, room_down_rad=math.radians(20.0), room_up_rad=math.radians(3.0))
+    h.update(crowded_bottom, 1.0)
+    assert h.offset_m == pytest.approx(8.0 - 2.0 * 0.5)  # half-way into the band: half the rate
+    for _ in range(100):
+        h.update(crowded_bottom, 0.1)
+    assert h.offset_m == 0.0  # never below the desired height
+    off = FramingHeight(CFG)  # max_height_offset_m 0: off
+    off.update(crowded_top, 10.0)
+    assert off.offset_m == 0.0

@@ -57,9 +57,13 @@ def test_command_rejection_is_a_clear_error(harness, personality):
     link = harness.link(ports[0])
     with pytest.raises(CommandRejected, match="MAV_CMD_DO_FENCE_ENABLE rejected by the autopilot: MAV_RESULT_UNSUPPORTED"):
         link.command(mav.MAV_CMD_DO_FENCE_ENABLE, [1])
-    # takeoff while disarmed is refused, with the command named
-    with pytest.raises(CommandRejected, match="MAV_CMD_NAV_TAKEOFF"):
+    if personality == "ardupilot":  # takeoff while disarmed is refused, with the command named
+        with pytest.raises(CommandRejected, match="MAV_CMD_NAV_TAKEOFF"):
+            link.simulation.takeoff(5.0)
+    else:  # PX4 takes it as a mode intention (Takeoff) and stays on the ground, disarmed (measured on PX4 SITL)
         link.simulation.takeoff(5.0)
+        mode, armed, state = mock.snapshot()
+        assert mode == "TAKEOFF" and not armed and state.on_ground
 
 
 @pytest.mark.parametrize("personality", PERSONALITIES)
