@@ -45,7 +45,7 @@ from tracker.inference import available_backends, cpu_has_bf16  # noqa: E402
 from tracker.models import build_sglatrack  # noqa: E402
 from tracker.checkpoint import load_into  # noqa: E402
 from tracker.sglatrack import SGLATrackConfig, SGLATrackTracker  # noqa: E402
-from tracker.weights import project_weights  # noqa: E402
+from tracker.spec import choose_tracker  # noqa: E402
 
 MODES = ("direct", "fixed", "full", "adaptive")
 
@@ -283,7 +283,7 @@ def main() -> None:
     ap.add_argument("--loop-seconds", type=float, default=20.0, help="length of the 30 FPS loop run (0: skip)")
     args = ap.parse_args()
 
-    checkpoint = args.checkpoint or (str(project_weights()) if project_weights() else None)
+    checkpoint = choose_tracker("sglatrack", args.checkpoint).checkpoint  # the project's one default-weights rule
     if checkpoint is None:
         sys.exit("no checkpoint: pass --checkpoint (the shipped weights are not installed)")
     backends = args.backends.split(",") if args.backends else available_backends(args.device)

@@ -31,6 +31,9 @@ class DynamicsConfig:
     """Multirotor model: first-order velocity tracking with time constant and acceleration limit."""
 
     velocity_time_constant_s: float = 0.5
+    #: Time constant while the commanded horizontal speed is below the current one (s; ``None``: the same as
+    #: ``velocity_time_constant_s``): ArduPilot SITL brakes from 5 m/s to 0.5 m/s in 2.3 s, faster than it speeds up.
+    braking_time_constant_s: float | None = None
     #: Time constant of the vertical velocity response (s): multirotors climb and stop climbing faster than they
     #: change horizontal speed (no tilt needed); ArduPilot SITL stops a take-off within 0.1 m of its height.
     vertical_velocity_time_constant_s: float = 0.5
@@ -54,8 +57,8 @@ class DynamicsConfig:
 #: Dynamics that reproduce each autopilot's SITL build, measured by ``sglafollow calibrate-mock``
 #: (docs/mock_calibration.md): ArduPilot Copter 4.7 SITL (quad) and PX4 SITL with the SIH quadrotor.
 CALIBRATED_DYNAMICS: dict[str, dict[str, float]] = {
-    "ardupilot": {"velocity_time_constant_s": 1.3, "max_horizontal_accel_m_s2": 3.5, "drag_per_s": 0.40,
-                  "yaw_rate_time_constant_s": 0.3},
+    "ardupilot": {"velocity_time_constant_s": 1.3, "braking_time_constant_s": 0.8, "max_horizontal_accel_m_s2": 3.5,
+                  "drag_per_s": 0.40, "yaw_rate_time_constant_s": 0.3},
     "px4": {"velocity_time_constant_s": 0.9, "max_horizontal_accel_m_s2": 7.0, "drag_per_s": 0.98,
             "yaw_rate_time_constant_s": 0.45, "steady_speed_ratio": 0.88},
 }

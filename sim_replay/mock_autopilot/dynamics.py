@@ -76,7 +76,10 @@ class MultirotorModel:
         tv[1] *= c.steady_speed_ratio
         if not armed:
             tv = [0.0, 0.0, max(tv[2], 0.0)]
-        tau = max(c.velocity_time_constant_s, dt)
+        tau = c.velocity_time_constant_s
+        if c.braking_time_constant_s is not None and math.hypot(tv[0], tv[1]) < math.hypot(v[0], v[1]):
+            tau = c.braking_time_constant_s  # slowing down: autopilots brake at their own rate
+        tau = max(tau, dt)
         tau_v = max(c.vertical_velocity_time_constant_s, dt)
         an, ae = ((tv[i] - v[i]) / tau for i in range(2))
         ad = (tv[2] - v[2]) / tau_v

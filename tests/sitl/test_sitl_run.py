@@ -149,6 +149,16 @@ class GroundStation:
         return math.hypot(p.vx, p.vy) if p is not None else math.nan
 
 
+def reengage(gcs: GroundStation, relay: Relay, x: float, what: str) -> None:
+    """The pilot selects GUIDED and the ground station a point at ``x`` (normalised, mid-height): the app's
+    selection ACK is ACCEPTED and its setpoints flow again."""
+    assert gcs.command(mav.MAV_CMD_DO_SET_MODE, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, GUIDED) == mav.MAV_RESULT_ACCEPTED
+    result = gcs.command(mav.MAV_CMD_CAMERA_TRACK_POINT, x, 0.5, 0.1, component=mav.MAV_COMP_ID_CAMERA, timeout_s=6.0)
+    assert result == mav.MAV_RESULT_ACCEPTED
+    t = time.monotonic()
+    gcs.wait(lambda: relay.setpoints_since(t) > 10, 20, what)
+
+
 def _start_run(relay_port: int, video: Path, record: Path, log: Path) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "app.cli", "run", "--connect", f"tcp:127.0.0.1:{relay_port}", "--source", str(video),
            "--record", str(record), "--tracker", "mil"]
@@ -194,12 +204,7 @@ def test_run_against_ardupilot_sitl_with_a_ground_station(ardupilot_sitl: SitlPr
         assert relay.setpoints_since(t_loiter) == 0, "setpoints after the pilot took over"
 
         # Back to GUIDED and a new selection, a patch left of the centre: following resumes.
-        assert gcs.command(mav.MAV_CMD_DO_SET_MODE, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, GUIDED) == mav.MAV_RESULT_ACCEPTED
-        result = gcs.command(mav.MAV_CMD_CAMERA_TRACK_POINT, 0.2, 0.5, 0.1, component=mav.MAV_COMP_ID_CAMERA,
-                             timeout_s=6.0)
-        assert result == mav.MAV_RESULT_ACCEPTED
-        t_resume = time.monotonic()
-        gcs.wait(lambda: relay.setpoints_since(t_resume) > 10, 20, "setpoints after re-selection")
+        reengage(gcs, relay, 0.2, "setpoints after re-selection")
 
         # The video does not answer the vehicle's yaw, so the yaw loop turns the vehicle steadily towards a
         # target that stays off-centre: cut the link while it turns. ArduPilot keeps flying the last setpoint for
@@ -224,12 +229,7 @@ def test_run_against_ardupilot_sitl_with_a_ground_station(ardupilot_sitl: SitlPr
         # The pilot re-enters GUIDED and the ground station selects again: following resumes.
         assert gcs.command(mav.MAV_CMD_DO_SET_MODE, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, LOITER) == mav.MAV_RESULT_ACCEPTED
         gcs.poll(1.0)
-        assert gcs.command(mav.MAV_CMD_DO_SET_MODE, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, GUIDED) == mav.MAV_RESULT_ACCEPTED
-        result = gcs.command(mav.MAV_CMD_CAMERA_TRACK_POINT, 0.5, 0.5, 0.1, component=mav.MAV_COMP_ID_CAMERA,
-                             timeout_s=6.0)
-        assert result == mav.MAV_RESULT_ACCEPTED
-        t_again = time.monotonic()
-        gcs.wait(lambda: relay.setpoints_since(t_again) > 10, 20, "setpoints after the pilot re-engaged")
+        reengage(gcs, relay, 0.5, "setpoints after the pilot re-engaged")
         print(f"ArduPilot stopped turning {stopped_after:.1f} s after the link cut (last yaw-rate setpoint "
               f"{commanded:.2f} rad/s); app texts: {gcs.texts[-8:]}")
     finally:
