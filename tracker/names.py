@@ -20,6 +20,10 @@ VARIANT_NAMES: tuple[str, ...] = tuple(VARIANTS)
 #: SGLATrack inference modes (paper ablations). ``direct`` is the paper's default.
 INFERENCE_MODES: tuple[str, ...] = ("direct", "adaptive", "fixed", "full")
 
+#: The modes the split (exported-graph) backends run: one later block chosen before the tail, or all of them
+#: (``adaptive`` exits per block and runs on the eager backend only).
+SPLIT_MODES: tuple[str, ...] = ("direct", "fixed", "full")
+
 #: SGLATrack inference backends (:mod:`tracker.inference.registry`).
 BACKEND_NAMES: tuple[str, ...] = ("auto", "eager", "torch-fp32", "torch-bf16", "openvino", "openvino-fp32",
                                   "onnxruntime", "cuda-fp16")

@@ -4,7 +4,8 @@
     sglafollow run --connect /dev/ttyAMA0,921600 --source "rtsp://192.168.144.25:8554/main.264" \\
                    --config follow.toml --record flight.jsonl --video flight.mp4
 
-The target comes from the ground station (MAVLink camera-tracking TRACK_RECTANGLE / TRACK_POINT) or from
+The target comes from the ground station (MAVLink camera-tracking TRACK_RECTANGLE / TRACK_POINT to component
+100 of the vehicle's system, ``--target-system``: the app's components share the vehicle's system id) or from
 ``--init-box`` on the first frame. Following starts only when the pilot puts the vehicle in GUIDED
 (ArduPilot) or OFFBOARD (PX4); the app never arms, takes off or changes mode. Ctrl-C / SIGTERM: brake once,
 release the gimbal, close the record and video, exit.
@@ -77,7 +78,10 @@ def run(args: argparse.Namespace) -> int:
     if args.signing_key:
         extra["signing"] = SigningConfig(key_file=args.signing_key)
         load_signing_key(args.signing_key)  # a missing or malformed key file fails here
-    link_config = link_config_for(args.connect, control, target_system=check_target_system(args.target_system), **extra)
+    # A companion computer is a component of the vehicle: it shares the vehicle's system id (its camera is
+    # (vehicle, 100), where a ground station addresses it).
+    vehicle = check_target_system(args.target_system)
+    link_config = link_config_for(args.connect, control, target_system=vehicle, system_id=vehicle, **extra)
     spec = tracker_spec(args)
     if spec.note:
         logging.getLogger("sglafollow").warning(spec.note)

@@ -14,6 +14,12 @@ from typing import Optional
 
 import numpy as np
 
+from tracker.names import SPLIT_MODES
+from tracker.sglatrack_config import SGLATrackConfig
+
+#: The tracker's defaults (the one place they are written): the backend options take theirs from here.
+_DEFAULTS = SGLATrackConfig()
+
 #: Channel layout of :attr:`BackendOutput.maps`.
 MAP_WINDOWED_SCORE, MAP_SCORE, MAP_OFFSET, MAP_SIZE = 0, 1, slice(2, 4), slice(4, 6)
 
@@ -31,9 +37,9 @@ class BackendOptions:
         threads: CPU threads of the exported-graph runtimes (``None``: torch's current thread count).
     """
 
-    mode: str = "direct"
-    saturation_threshold: float = 0.92
-    fixed_block: int = 6
+    mode: str = _DEFAULTS.mode
+    saturation_threshold: float = _DEFAULTS.saturation_threshold
+    fixed_block: int = _DEFAULTS.fixed_block
     use_hann_window: bool = True
     fused_attn: bool = False
     threads: Optional[int] = None
@@ -65,7 +71,7 @@ class InferenceBackend(ABC):
     #: Arithmetic of the matrix products: ``fp32``, ``bf16`` or ``fp16``.
     precision: str = "fp32"
     #: Inference modes this backend runs.
-    modes: tuple[str, ...] = ("direct", "fixed", "full")
+    modes: tuple[str, ...] = SPLIT_MODES
 
     @abstractmethod
     def set_template(self, template_crop_u8: np.ndarray) -> None:

@@ -25,9 +25,9 @@ from tracker.errors import TrackerError
 from tracker.inference.base import BackendOptions, InferenceBackend
 from tracker.inference.eager import EagerBackend
 from tracker.models import SGLATrack
-from tracker.names import BACKEND_NAMES
+from tracker.names import BACKEND_NAMES, SPLIT_MODES
 
-_SPLIT_MODES = ("direct", "fixed", "full")
+_SPLIT_MODES = SPLIT_MODES
 
 
 @lru_cache(maxsize=1)

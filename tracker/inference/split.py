@@ -15,6 +15,7 @@ from tracker.errors import TrackerError
 from tracker.inference.base import BackendOptions, BackendOutput, InferenceBackend, unsupported_mode
 from tracker.inference.graphs import FULL_TAIL, build_graphs, template_tokens
 from tracker.models import SGLATrack
+from tracker.names import SPLIT_MODES
 
 
 class SplitGraphBackend(InferenceBackend):
@@ -25,7 +26,7 @@ class SplitGraphBackend(InferenceBackend):
     last tokens (:meth:`_run_tail`).
     """
 
-    modes = ("direct", "fixed", "full")
+    modes = SPLIT_MODES
     #: Attention path inside the exported graphs (fused SDPA where the runtime has a fast kernel for it).
     fused_attn = True
 
