@@ -1,8 +1,8 @@
 """One follow session: the follow loop with its flight recorder and annotated video, built in one place and
 ended in one order.
 
-``sglafollow run`` (a real camera and autopilot), the closed-loop flights (:mod:`sim_replay.closed_loop`) and
-the benchmark replay through the link (:mod:`sim_replay.link_replay`) all fly through a
+``sglafollow run`` (a real camera and autopilot), the closed-loop flights (:mod:`sim_replay.flights.closed_loop`) and
+the benchmark replay through the link (:mod:`sim_replay.flights.link_replay`) all fly through a
 :class:`FollowSession`: the recorder gets a typed :class:`app.flight_record.RecordHeader`, the video the
 header's image size, and :meth:`FollowSession.end` shuts them down as a flight must end: the loop first (brake
 once, release the gimbal, tell the ground station why), then the caller's own step (un-pause a paced mock so

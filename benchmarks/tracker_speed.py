@@ -203,8 +203,8 @@ def loop_latency(tracker, frames, init_box, fps: float, seconds: float) -> tuple
     from app.live_sources import open_live_source
     from control.config import ControlConfig
     from control.follow import Follower
-    from sim_replay.closed_loop import replay_link_config, take_off
-    from sim_replay.loopback import loopback_vehicle
+    from sim_replay.flights.closed_loop import replay_link_config, take_off
+    from sim_replay.flights.loopback import loopback_vehicle
     from sim_replay.mock_autopilot import MockConfig
 
     scenario = load_scenario("default")
@@ -337,7 +337,7 @@ def main() -> None:
                 print(f"| {kind} | {ms:.3f} | {100 * ms / total:.0f} % |")
 
     if args.auc:
-        from sim_replay.backend_accuracy import synthetic_auc
+        from sim_replay.evaluation.backend_accuracy import synthetic_auc
 
         lowp = [b for b in backends if b != "eager"]
         acc = synthetic_auc(checkpoint, lowp, max_frames=args.auc_frames)

@@ -1,7 +1,7 @@
 """The one strict reader of configuration files into dataclasses.
 
 Used for the control configuration (:mod:`control.config_io`), scenarios (:mod:`sim_replay.synthetic.scenario`),
-tuning search spaces and objectives (:mod:`sim_replay.tuning`), training files (:mod:`sim_replay.training_setup`)
+tuning search spaces and objectives (:mod:`sim_replay.tuning`), training files (:mod:`sim_replay.training.config`)
 and the link configuration read from a mapping (:func:`app.mavlink.config.link_config_from_mapping`):
 
 - :func:`read_config_file` parses a TOML (or, where allowed, YAML) file into nested mappings; a missing,

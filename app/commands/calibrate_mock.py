@@ -6,7 +6,7 @@ autopilot of the same kind, and print how their responses compare.
 
 SIMULATION ONLY: it arms the vehicle behind --connect and takes off (a SITL standing on the ground, ready to
 arm). The sequence (take-off, forward velocity and yaw-rate steps, a gimbal step when there is a gimbal,
-setpoint loss at speed, a refused take-off while disarmed) is :mod:`sim_replay.calibration`. The mock is flown
+setpoint loss at speed, a refused take-off while disarmed) is :mod:`sim_replay.flights.calibration`. The mock is flown
 with the same gimbal presence as the vehicle. Writes ``calibration.json`` (both measurements, the comparison and
 the mock / framing keys that reproduce the real vehicle) and ``calibration.md`` (the table) to ``--out``.
 """
@@ -38,7 +38,7 @@ def link_config(url: str, target_system: int):
     measures what the autopilot does on its own)."""
     from app.commands.control_options import simulation_base_config
     from app.link_setup import link_config_for
-    from sim_replay.closed_loop import REPLAY_STREAM_RATES_HZ
+    from sim_replay.flights.closed_loop import REPLAY_STREAM_RATES_HZ
 
     return link_config_for(url, simulation_base_config(None), stream_rates_hz=dict(REPLAY_STREAM_RATES_HZ),
                            setpoint_timeout_s=120.0, discovery_timeout_s=30.0, link_timeout_s=3.0,
@@ -48,7 +48,7 @@ def link_config(url: str, target_system: int):
 def _measure(link, label: str, url: str):
     from app.mavlink.errors import LinkError
     from common.errors import UserError
-    from sim_replay.calibration import measure
+    from sim_replay.flights.calibration import measure
 
     try:
         return measure(link, log=lambda s: print(f"  {label}: {s}", file=sys.stderr, flush=True))
@@ -74,7 +74,7 @@ def _measure_vehicle(url: str, target_system: int):
 
 def _measure_mock(personality: str, gimbal: bool):
     """The measurement of the mock of ``personality`` (calibrated dynamics), with or without a gimbal."""
-    from sim_replay.loopback import loopback_vehicle
+    from sim_replay.flights.loopback import loopback_vehicle
     from sim_replay.mock_autopilot import GimbalModelConfig, MockConfig
 
     config = MockConfig(personality=personality, speedup=1.0, gimbal=GimbalModelConfig(protocol="v2" if gimbal else "none"))
@@ -85,7 +85,7 @@ def _measure_mock(personality: str, gimbal: bool):
 def run(args: argparse.Namespace) -> int:
     from app.output_paths import check_output_dir
     from common.errors import UserError
-    from sim_replay.calibration import compare, format_table, mock_dynamics_from
+    from sim_replay.flights.calibration import compare, format_table, mock_dynamics_from
 
     out = check_output_dir(Path(args.out), "--out")
     out.mkdir(parents=True, exist_ok=True)

@@ -48,7 +48,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def parse_seeds(text: str) -> list[int]:
     """``N`` (a single number, 1..MAX_SEEDS) -> the held-out seeds ``101 .. 100+N``; a comma-separated list of
     seeds and ``a-b`` ranges (``101,105``, ``101-105``, ``7,``) -> those seeds. Raises :class:`UserError`."""
-    from sim_replay.matrix import FIRST_HELD_OUT_SEED
+    from sim_replay.flights.matrix import FIRST_HELD_OUT_SEED
 
     items = [x.strip() for x in text.split(",") if x.strip()]
     if not items:
@@ -98,7 +98,7 @@ def parse_scenarios(text: str) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.ERROR, format="%(levelname)s %(name)s: %(message)s")
-    from sim_replay.matrix import FlightJob, fly_matrix
+    from sim_replay.flights.matrix import FlightJob, fly_matrix
 
     scenarios = parse_scenarios(args.scenarios)
     seeds = parse_seeds(args.seeds)

@@ -86,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _fly(args: argparse.Namespace, scenario) -> int:
     from app.output_paths import check_output_dir
-    from sim_replay.closed_loop import FlightOptions, control_for_scenario, fly
+    from sim_replay.flights.closed_loop import FlightOptions, control_for_scenario, fly
     from sim_replay.report import write_report
 
     out = check_output_dir(args.out or Path("results") / "replay" / scenario.name, "--out", "flight report")

@@ -9,7 +9,7 @@ Kinds (times in scenario seconds from the start of the flight):
 * ``camera-stall@START[:END]``: the camera delivers no frame from START to END (no END: to the end).
 
 Each kind may be given once. ``link-cut`` and ``mode-change`` act on the mocked autopilot, so they do not
-combine with ``--connect``. The options map onto :class:`sim_replay.closed_loop.FlightOptions` fields.
+combine with ``--connect``. The options map onto :class:`sim_replay.flights.closed_loop.FlightOptions` fields.
 """
 from __future__ import annotations
 

@@ -37,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sim_replay.training_setup import build_sources, build_validation, load_training_file
+    from sim_replay.training.config import build_sources, build_validation, load_training_file
     from tracker.training.data import PairSampler
     from tracker.training.imagenet_init import load_initial_weights
     from tracker.training.trainer import Trainer, export_weights

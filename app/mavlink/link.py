@@ -18,20 +18,19 @@ Safety rules implemented here:
   arrival from the measured interval plus a margin, at most ``link_timeout_s``): from then on no setpoint
   is sent (the gate is closed for the next one), and one zero-velocity setpoint is sent at detection as a
   best-effort brake (the uplink may still work when only the downlink failed);
-* the link never arms, takes off or changes mode by itself; :attr:`simulation` offers those commands
-  for simulation tools only.
+* the link never arms, takes off or changes mode: it has no code path for it (the simulation harnesses
+  do it with :class:`sim_replay.flights.simulation_commands.SimulationCommands`).
 """
 from __future__ import annotations
 
 import dataclasses
 import logging
-import math
 import queue
 import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 from app.mavlink._pymavlink import mav, mavutil
 from app.mavlink.camera_tracking import CameraTrackingServer
@@ -39,7 +38,7 @@ from app.mavlink.commands import CommandAck, CommandSender
 from app.mavlink.config import LinkConfig
 from app.mavlink.errors import CommandRejected, CommandTimeout, DiscoveryTimeout, LinkConfigError, LinkError
 from app.mavlink.gimbal import GimbalControl
-from app.mavlink.modes import AutopilotKind, PX4_MAIN_AUTO, custom_mode_for, px4_split_custom_mode
+from app.mavlink.modes import AutopilotKind
 from app.mavlink.safety import GateStatus, evaluate_gate, follow_mode_for, is_airborne
 from app.mavlink.setpoints import VelocitySetpoint, clamp_setpoint, encode_velocity_setpoint
 from app.mavlink.signing import install_verify_first_signing, load_signing_key, signing_timestamp_now
@@ -137,7 +136,6 @@ class AutopilotLink:
         self.gimbal = GimbalControl(self, cfg.gimbal)
         self.camera_tracking = CameraTrackingServer(cfg.camera_tracking, cfg.system_id, self._send_as_camera,
                                                     self._camera_encoder)
-        self.simulation = SimulationCommands(self)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -550,82 +548,3 @@ class AutopilotLink:
         if self.cfg.camera_tracking.enabled:
             self.camera_tracking.periodic(now)
 
-
-class SimulationCommands:
-    """Arm, take off and change mode: for simulation commands ONLY (``link.simulation``).
-
-    The follow loop never calls these; the link never arms, takes off or changes mode by itself.
-    """
-
-    def __init__(self, link: AutopilotLink) -> None:
-        self._link = link
-
-    def set_mode(self, name: str) -> CommandAck:
-        """MAV_CMD_DO_SET_MODE with the autopilot's encoding of ``name``."""
-        kind = self._link.autopilot
-        if kind not in (AutopilotKind.ARDUPILOT, AutopilotKind.PX4):
-            raise LinkError(f"cannot set mode {name!r}: autopilot kind unknown")
-        try:
-            custom = custom_mode_for(kind, name)
-        except KeyError as exc:
-            raise LinkError(str(exc.args[0])) from None
-        if kind is AutopilotKind.ARDUPILOT:
-            params = [mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom, 0]
-        else:
-            main, sub = px4_split_custom_mode(custom)
-            params = [mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub if main == PX4_MAIN_AUTO else 0]
-        return self._link.command(mav.MAV_CMD_DO_SET_MODE, params)
-
-    def arm(self, retry_for_s: float = 0.0) -> CommandAck:
-        """Arm; keeps retrying a refused arm for ``retry_for_s`` seconds (autopilots refuse until ready)."""
-        deadline = time.monotonic() + retry_for_s
-        while True:
-            try:
-                return self._link.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, [1])
-            except CommandRejected:
-                if time.monotonic() >= deadline:
-                    raise
-                time.sleep(1.0)
-
-    def disarm(self) -> CommandAck:
-        """Disarm (refused by the autopilot while flying)."""
-        return self._link.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, [0])
-
-    def takeoff(self, altitude_m: float, home_timeout_s: float = 30.0) -> CommandAck:
-        """MAV_CMD_NAV_TAKEOFF to ``altitude_m`` above home (ArduPilot: relative; PX4: converted to AMSL).
-
-        PX4 reads param 7 as an AMSL altitude and climbs to MIS_TAKEOFF_ALT (2.5 m) when it is NaN, so the
-        home altitude must be known: it is requested (HOME_POSITION) and awaited for ``home_timeout_s``
-        seconds; :class:`LinkError` if it never comes (nothing is sent then).
-        """
-        if not (math.isfinite(altitude_m) and altitude_m > 0):
-            raise ValueError(f"takeoff altitude {altitude_m!r} m must be > 0")
-        if self._link.autopilot is AutopilotKind.PX4:
-            alt = self.home_alt_amsl_m(home_timeout_s) + altitude_m
-        else:
-            alt = altitude_m
-        return self._link.command(mav.MAV_CMD_NAV_TAKEOFF, [0, 0, 0, float("nan"), float("nan"), float("nan"), alt])
-
-    def home_alt_amsl_m(self, timeout_s: float) -> float:
-        """The home altitude (m AMSL) from HOME_POSITION, requested every 2 s until it arrives or ``timeout_s``
-        passes (:class:`LinkError`)."""
-        deadline = time.monotonic() + timeout_s
-        while True:
-            home = self._link.telemetry.home_alt_amsl_m
-            if home is not None and math.isfinite(home):
-                return home
-            left = deadline - time.monotonic()
-            if left <= 0:
-                raise LinkError(f"no HOME_POSITION within {timeout_s:.0f} s: the takeoff altitude (AMSL) "
-                                "cannot be computed; is the vehicle's position estimate ready?")
-            self._link.request_message("HOME_POSITION", timeout_s=min(2.0, left))
-
-    def wait_until(self, predicate: Callable[[Telemetry], bool], timeout_s: float) -> Telemetry:
-        """Poll telemetry until ``predicate`` holds; raises :class:`LinkError` after ``timeout_s``."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            t = self._link.telemetry
-            if predicate(t):
-                return t
-            time.sleep(0.02)
-        raise LinkError(f"condition not reached within {timeout_s} s (mode {self._link.telemetry.mode})")

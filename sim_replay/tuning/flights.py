@@ -1,10 +1,10 @@
 """Closed-loop trials: each configuration flies every scenario with every autopilot personality.
 
-A flight is :func:`sim_replay.closed_loop.fly` as ``sglafollow replay`` flies it: the mocked autopilot on its
+A flight is :func:`sim_replay.flights.closed_loop.fly` as ``sglafollow replay`` flies it: the mocked autopilot on its
 own free loopback UDP port (so parallel trials do not meet), the synthetic camera with the scenario's fixed
 seed, the app's follow loop, the flight record; its metrics come from the report package
 (:func:`sim_replay.report.compute_metrics`). The scenario sets the mission geometry (follow distance, height,
-field of view) on top of the trial's configuration (:func:`sim_replay.closed_loop.control_for_scenario`).
+field of view) on top of the trial's configuration (:func:`sim_replay.flights.closed_loop.control_for_scenario`).
 """
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from typing import Any, Mapping, Optional
 
 from app.flight_record import read_record
 from control.config import ControlConfig
-from sim_replay.closed_loop import FlightOptions, control_for_scenario, fly
+from sim_replay.flights.closed_loop import FlightOptions, control_for_scenario, fly
 from sim_replay.report.metrics import compute_metrics
 from sim_replay.report.series import flight_series
 from sim_replay.synthetic.scenario import Scenario

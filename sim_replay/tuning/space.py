@@ -39,7 +39,7 @@ from common.strict_config import raise_problems, read_config_file, show_value as
 #: The fields of one parameter table.
 SPEC_FIELDS = ("low", "high", "log", "step", "choices", "fixed")
 
-#: Keys each scenario sets for its flight (:func:`sim_replay.closed_loop.control_for_scenario`): tuning them
+#: Keys each scenario sets for its flight (:func:`sim_replay.flights.closed_loop.control_for_scenario`): tuning them
 #: in closed loop would change nothing.
 SCENARIO_KEYS = ("follow.desired_distance_m", "height.desired_height_m", "camera.hfov_deg", "camera.vfov_deg")
 

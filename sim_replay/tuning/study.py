@@ -247,7 +247,7 @@ def run_worker(setup: TrialSetup, space: SearchSpace, options: StudyOptions, tri
 
 def init_trial_process() -> None:
     """Initialiser of a trial process: one torch and one OpenCV thread, only errors logged."""
-    from sim_replay.benchmark import init_worker
+    from sim_replay.evaluation.benchmark import init_worker
 
     init_worker()
     logging.basicConfig(level=logging.ERROR)

@@ -16,8 +16,8 @@ from app.frame_sources import Frame
 from app.mavlink.errors import DiscoveryTimeout
 from control.config import ControlConfig
 from control.config_io import config_to_dict
-from sim_replay.closed_loop import replay_link_config
-from sim_replay.loopback import free_port, loopback_vehicle
+from sim_replay.flights.closed_loop import replay_link_config
+from sim_replay.flights.loopback import free_port, loopback_vehicle
 from sim_replay.mock_autopilot import MockConfig
 from sim_replay.synthetic.open_loop import render_sequence
 from sim_replay.synthetic.scenario import load_scenario

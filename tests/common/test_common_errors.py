@@ -26,8 +26,8 @@ RUNTIME_ERRORS = {
     "app.mavlink.errors.DiscoveryTimeout": "a LinkError",
     "app.mavlink.errors.CommandRejected": "a LinkError",
     "app.mavlink.errors.CommandTimeout": "a LinkError",
-    "sim_replay.sitl_process.SitlUnavailable": "no SITL build on this machine (the sitl tests skip on it)",
-    "sim_replay.sitl_process.SitlStartError": "a SITL process failed to start",
+    "sim_replay.flights.sitl_process.SitlUnavailable": "no SITL build on this machine (the sitl tests skip on it)",
+    "sim_replay.flights.sitl_process.SitlStartError": "a SITL process failed to start",
     "sim_replay.tuning.ray_backend.TrialFailure": "a trial's worker failed; the study records it and goes on",
 }
 

@@ -9,7 +9,8 @@ import pytest
 from app.mavlink._pymavlink import mavutil
 from app.mavlink.config import LinkConfig
 from app.mavlink.link import AutopilotLink
-from sim_replay.loopback import free_port
+from sim_replay.flights.loopback import free_port
+from sim_replay.flights.simulation_commands import SimulationCommands
 from sim_replay.mock_autopilot import MockAutopilot, MockConfig
 
 SPEEDUP = 4.0
@@ -56,7 +57,7 @@ class Harness:
         """Mock + link with the vehicle armed, airborne at ``altitude_m`` and in the follow mode."""
         mock, ports = self.mock(personality, **(mock_kw or {}))
         link = self.link(ports[0], **(link_kw or {}))
-        sim = link.simulation
+        sim = SimulationCommands(link)
         if personality == "ardupilot":
             sim.set_mode("GUIDED")
         sim.arm()

@@ -1,11 +1,11 @@
 """Well-formed frames with hostile values (NaN, infinity, huge, negative, out-of-enum) against each MAVLink
 endpoint over real UDP: the mock autopilot and the app's link inside a running follow loop. CI runs a few
-thousand frames; ``python -m sim_replay.mavlink_fuzz --frames 50000`` is the long run (docs/mavlink.md)."""
+thousand frames; ``python -m sim_replay.flights.mavlink_fuzz --frames 50000`` is the long run (docs/mavlink.md)."""
 from __future__ import annotations
 
 import pytest
 
-from sim_replay.mavlink_fuzz import fuzz_follow_loop, fuzz_mock
+from sim_replay.flights.mavlink_fuzz import fuzz_follow_loop, fuzz_mock
 
 
 @pytest.mark.parametrize("personality", ["ardupilot", "px4"])

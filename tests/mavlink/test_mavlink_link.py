@@ -12,7 +12,8 @@ from app.mavlink.errors import CommandRejected, DiscoveryTimeout, LinkConfigErro
 from app.mavlink.link import AutopilotLink
 from app.mavlink.modes import AutopilotKind
 
-from sim_replay.loopback import free_port
+from sim_replay.flights.loopback import free_port
+from sim_replay.flights.simulation_commands import SimulationCommands
 from mavlink_helpers import wait_until
 
 PERSONALITIES = ["ardupilot", "px4"]
@@ -41,7 +42,7 @@ def test_discovery_modes_streams_and_telemetry(harness, personality):
     gate = link.can_command
     assert not gate.ok and "disarmed" in gate.reason
     # the mode names decoded by the link follow the mock's mode changes
-    link.simulation.set_mode("LAND" if personality == "ardupilot" else "HOLD")
+    SimulationCommands(link).set_mode("LAND" if personality == "ardupilot" else "HOLD")
     wait_until(lambda: link.telemetry.mode == ("LAND" if personality == "ardupilot" else "HOLD"), 5, "mode name")
 
 
@@ -59,9 +60,9 @@ def test_command_rejection_is_a_clear_error(harness, personality):
         link.command(mav.MAV_CMD_DO_FENCE_ENABLE, [1])
     if personality == "ardupilot":  # takeoff while disarmed is refused, with the command named
         with pytest.raises(CommandRejected, match="MAV_CMD_NAV_TAKEOFF"):
-            link.simulation.takeoff(5.0)
+            SimulationCommands(link).takeoff(5.0)
     else:  # PX4 takes it as a mode intention (Takeoff) and stays on the ground, disarmed (measured on PX4 SITL)
-        link.simulation.takeoff(5.0)
+        SimulationCommands(link).takeoff(5.0)
         mode, armed, state = mock.snapshot()
         assert mode == "TAKEOFF" and not armed and state.on_ground
 
@@ -168,7 +169,7 @@ def test_pilot_mode_change_stops_commanding_within_one_cycle(harness, personalit
     # the mock never applied a setpoint after the pilot took over
     assert not any(sp.applied for sp in mock.setpoints_since(changed_at_sim))
     # following stays off even when the mode comes back, until explicitly restarted
-    link.simulation.set_mode("GUIDED") if personality == "ardupilot" else None
+    SimulationCommands(link).set_mode("GUIDED") if personality == "ardupilot" else None
     if personality == "ardupilot":
         wait_until(lambda: link.telemetry.mode == "GUIDED", 5, "GUIDED again")
         assert not link.send_velocity_body(1.0, 0.0, 0.0, 0.0)
@@ -208,8 +209,8 @@ def test_gate_requires_armed_airborne_and_follow_mode(harness):
     mock, ports = harness.mock("ardupilot")
     link = harness.link(ports[0])
     assert "disarmed" in link.can_command.reason
-    link.simulation.set_mode("GUIDED")
-    link.simulation.arm()
+    SimulationCommands(link).set_mode("GUIDED")
+    SimulationCommands(link).arm()
     wait_until(lambda: link.telemetry.armed, 5, "armed")
     assert "not airborne" in link.can_command.reason
     assert not link.send_velocity_body(1.0, 0.0, 0.0, 0.0)

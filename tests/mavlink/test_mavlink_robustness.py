@@ -12,7 +12,7 @@ from app.mavlink.config import CameraTrackingConfig, LinkConfig, SigningConfig
 from app.mavlink.errors import LinkConfigError
 from app.mavlink.link import AutopilotLink
 
-from sim_replay.loopback import free_port
+from sim_replay.flights.loopback import free_port
 from mavlink_helpers import recv_type, wait_until
 
 

@@ -18,7 +18,7 @@ from app.mavlink.config import CameraTrackingConfig, LinkConfig, SigningConfig
 from app.mavlink.link import AutopilotLink
 from app.mavlink.signing import check_signature_verify_first, signing_timestamp_now
 
-from sim_replay.loopback import free_port
+from sim_replay.flights.loopback import free_port
 from mavlink_helpers import recv_type, wait_until
 
 KEY = bytes(range(32))

@@ -9,6 +9,7 @@ import pytest
 from app.mavlink._pymavlink import mav
 from app.mavlink.modes import px4_custom_mode, PX4_MAIN_POSCTL
 from sim_replay.mock_autopilot import FaultConfig
+from sim_replay.flights.simulation_commands import SimulationCommands
 
 from mavlink_helpers import recv_type, wait_until
 
@@ -75,17 +76,17 @@ def test_px4_refuses_offboard_without_stream_and_fails_safe(harness, manual_cont
     # (measured on PX4 SITL SIH: offboard loss -> RTL).
     mock, ports = harness.mock("px4", manual_control=manual_control)
     link = harness.link(ports[0])
-    link.simulation.arm()
-    link.simulation.takeoff(4.0)
-    link.simulation.wait_until(lambda t: t.mode == "HOLD", 20)
+    SimulationCommands(link).arm()
+    SimulationCommands(link).takeoff(4.0)
+    SimulationCommands(link).wait_until(lambda t: t.mode == "HOLD", 20)
     with pytest.raises(Exception, match="TEMPORARILY_REJECTED"):
-        link.simulation.set_mode("OFFBOARD")
+        SimulationCommands(link).set_mode("OFFBOARD")
     assert any("Offboard" in text for _, text in mock.statustexts)
     end = time.monotonic() + 1.6 / mock.cfg.speedup
     while time.monotonic() < end:
         link.offer_offboard()
         time.sleep(0.03)
-    link.simulation.set_mode("OFFBOARD")
+    SimulationCommands(link).set_mode("OFFBOARD")
     assert mock.snapshot()[0] == "OFFBOARD"
     wait_until(lambda: mock.snapshot()[0] == failsafe_mode, 5, "COM_OF_LOSS_T failsafe")
     t_last = mock.setpoints_since(0.0)[-1].sim_time_s
@@ -99,7 +100,7 @@ def test_px4_refuses_offboard_without_stream_and_fails_safe(harness, manual_cont
 def test_takeoff_land_and_mode_changes(harness):
     mock, ports = harness.mock("ardupilot")
     link = harness.link(ports[0])
-    sim = link.simulation
+    sim = SimulationCommands(link)
     sim.set_mode("GUIDED")
     sim.arm()
     sim.takeoff(3.0)

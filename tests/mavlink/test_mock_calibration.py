@@ -7,8 +7,8 @@ import math
 import pytest
 
 from app.commands.calibrate_mock import link_config
-from sim_replay.calibration import CalibrationPlan, Measurement, compare, format_table, measure, mock_dynamics_from
-from sim_replay.loopback import loopback_vehicle
+from sim_replay.flights.calibration import CalibrationPlan, Measurement, compare, format_table, measure, mock_dynamics_from
+from sim_replay.flights.loopback import loopback_vehicle
 from sim_replay.mock_autopilot import GimbalModelConfig, MockConfig
 from sim_replay.mock_autopilot.config import CALIBRATED_DYNAMICS, calibrated_dynamics
 

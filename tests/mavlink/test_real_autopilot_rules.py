@@ -19,9 +19,10 @@ from app.mavlink.config import GimbalConfig
 from app.mavlink.geometry import euler_to_quaternion
 from app.mavlink.telemetry import Telemetry, update_telemetry
 from control.camera_model import CameraIntrinsics, camera_ray_ned
-from sim_replay.closed_loop import take_off
+from sim_replay.flights.closed_loop import take_off
 from sim_replay.mock_autopilot import GimbalModelConfig
 from sim_replay.mock_autopilot.config import DEFAULT_TELEMETRY_RATES_HZ
+from sim_replay.flights.simulation_commands import SimulationCommands
 from sim_replay.synthetic.scenario import load_scenario
 
 from mavlink_helpers import wait_until
@@ -106,9 +107,9 @@ def test_px4_takeoff_altitude_is_amsl_once_home_is_known(harness) -> None:
     link = harness.link(ports[0], stream_rates_hz={"HEARTBEAT": 4.0, "GLOBAL_POSITION_INT": 10.0,
                                                    "EXTENDED_SYS_STATE": 4.0, "HOME_POSITION": 0.0})
     assert link.telemetry.home_alt_amsl_m is None
-    link.simulation.arm()
-    link.simulation.takeoff(8.0)
-    t = link.simulation.wait_until(lambda t: (t.relative_alt_m or 0.0) > 7.5, 30.0)
+    SimulationCommands(link).arm()
+    SimulationCommands(link).takeoff(8.0)
+    t = SimulationCommands(link).wait_until(lambda t: (t.relative_alt_m or 0.0) > 7.5, 30.0)
     assert t.home_alt_amsl_m == pytest.approx(mock.home[2], abs=0.01)
 
 
@@ -117,9 +118,9 @@ def test_px4_takeoff_without_home_fails_clearly_and_sends_nothing(harness) -> No
     mock, ports = harness.mock("px4", telemetry_rates_hz=rates)
     link = harness.link(ports[0], stream_rates_hz={"HEARTBEAT": 4.0, "HOME_POSITION": 0.0})
     link.request_message = lambda name, timeout_s=2.0: None  # an autopilot that never reports home
-    link.simulation.arm()
+    SimulationCommands(link).arm()
     with pytest.raises(Exception, match="no HOME_POSITION within 1 s"):
-        link.simulation.takeoff(8.0, home_timeout_s=1.0)
+        SimulationCommands(link).takeoff(8.0, home_timeout_s=1.0)
     assert mock.snapshot()[2].altitude_m < 0.1
 
 

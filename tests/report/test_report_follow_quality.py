@@ -10,7 +10,7 @@ import pytest
 from common.errors import UserError
 from app.flight_record import read_record
 from report_records import make_frame, make_truth, write_record
-from sim_replay.matrix import FlightOutcome, markdown_table, rows_of
+from sim_replay.flights.matrix import FlightOutcome, markdown_table, rows_of
 from sim_replay.report.metrics import compute_metrics
 from sim_replay.report.verdict import MATRIX_GOALS, Mark, flight_verdict
 

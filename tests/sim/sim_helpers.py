@@ -4,7 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from control.config import ControlConfig
-from sim_replay.closed_loop import FlightOptions, FlightResult, control_for_scenario, fly
+from sim_replay.flights.closed_loop import FlightOptions, FlightResult, control_for_scenario, fly
 from sim_replay.synthetic.scenario import Scenario
 from tracker.factory import create_tracker
 

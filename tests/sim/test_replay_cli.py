@@ -12,7 +12,7 @@ import pytest
 
 from app.cli import main
 from app.flight_record import read_record
-from sim_replay.loopback import free_port
+from sim_replay.flights.loopback import free_port
 from sim_replay.mock_autopilot import MockAutopilot, MockConfig
 from sim_replay.synthetic.open_loop import render_sequence
 from sim_replay.synthetic.scenario import load_scenario

@@ -2,7 +2,7 @@
 a temporary folder on ports of its own, and always killed afterwards.
 
 The binaries come from ``ARDUPILOT_SITL`` (+ ``ARDUPILOT_SRC``) and ``PX4_SITL`` (see
-:mod:`sim_replay.sitl_process` and ``tools/sitl/README.md``); without them every test here skips, saying which
+:mod:`sim_replay.flights.sitl_process` and ``tools/sitl/README.md``); without them every test here skips, saying which
 variable to set. CI has no SITL builds, so these tests skip there.
 """
 from __future__ import annotations
@@ -11,7 +11,7 @@ from typing import Iterator
 
 import pytest
 
-from sim_replay.sitl_process import SitlProcess, SitlUnavailable, ardupilot_paths, px4_build_dir, start_ardupilot, start_px4
+from sim_replay.flights.sitl_process import SitlProcess, SitlUnavailable, ardupilot_paths, px4_build_dir, start_ardupilot, start_px4
 
 
 @pytest.fixture

@@ -16,9 +16,10 @@ from tracker.factory import build_tracker
 from tracker.spec import choose_tracker
 from app.flight_record import read_record
 from app.mavlink.link import AutopilotLink
-from sim_replay.closed_loop import FlightOptions, control_for_scenario, fly, replay_link_config, take_off
+from sim_replay.flights.closed_loop import FlightOptions, control_for_scenario, fly, replay_link_config, take_off
+from sim_replay.flights.simulation_commands import SimulationCommands
 from sim_replay.report.metrics import compute_metrics
-from sim_replay.sitl_process import SitlProcess
+from sim_replay.flights.sitl_process import SitlProcess
 from sim_replay.synthetic.scenario import load_scenario
 
 pytestmark = [pytest.mark.slow, pytest.mark.sitl]
@@ -44,9 +45,9 @@ def test_px4_takeoff_climbs_to_the_requested_height(px4_sitl: SitlProcess) -> No
         time.sleep(0.5)
     link = _link(px4_sitl)
     try:
-        link.simulation.arm(retry_for_s=60.0)
-        link.simulation.takeoff(15.0)
-        t = link.simulation.wait_until(lambda t: (t.relative_alt_m or 0.0) > 14.5, 60.0)
+        SimulationCommands(link).arm(retry_for_s=60.0)
+        SimulationCommands(link).takeoff(15.0)
+        t = SimulationCommands(link).wait_until(lambda t: (t.relative_alt_m or 0.0) > 14.5, 60.0)
         assert t.home_alt_amsl_m is not None
         assert "Using default takeoff altitude" not in px4_sitl.log_tail(200_000)
     finally:

@@ -25,7 +25,7 @@ import pytest
 from app.demo_video import generate_demo_clip
 from app.mavlink._pymavlink import mav, mavutil
 from app.mavlink.modes import AutopilotKind, custom_mode_for
-from sim_replay.sitl_process import SitlProcess
+from sim_replay.flights.sitl_process import SitlProcess
 
 pytestmark = [pytest.mark.slow, pytest.mark.sitl]
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import torch
 import torch.multiprocessing as mp
 
-from sim_replay.loopback import free_port
+from sim_replay.flights.loopback import free_port
 
 
 def _worker(rank: int, world: int, port: int, out: str) -> None:

@@ -164,7 +164,7 @@ def test_bad_training_configurations_are_clear_errors(tmp_path, capsys):
 
 
 def test_trackingnet_and_coco_layouts(tmp_path):
-    from sim_replay.training_data import coco_videos, trackingnet_videos
+    from sim_replay.training.data import coco_videos, trackingnet_videos
 
     tn = tmp_path / "TrackingNet"
     (tn / "TRAIN_0" / "frames" / "seqA").mkdir(parents=True)

@@ -37,7 +37,7 @@ def _write_yolo(root, n=3):
 
 
 def test_yolo_image_sets_become_one_frame_videos_in_pixels(tmp_path):
-    from sim_replay.training_data import read_yolo_boxes, yolo_videos
+    from sim_replay.training.data import read_yolo_boxes, yolo_videos
 
     _write_yolo(tmp_path / "y")
     rows = read_yolo_boxes(tmp_path / "y")
@@ -80,7 +80,7 @@ def test_copy_paste_video_moves_the_real_object_over_the_real_background():
 
 
 def test_copy_paste_source_from_a_training_file(tmp_path, capsys):
-    from sim_replay.training_setup import build_sources, load_training_file
+    from sim_replay.training.config import build_sources, load_training_file
 
     _write_yolo(tmp_path / "objects")
     (tmp_path / "bg").mkdir()
@@ -110,7 +110,7 @@ weight = 0.5
 
 
 def test_otb_style_sequences_are_a_training_format(tmp_path, monkeypatch):
-    from sim_replay.training_setup import build_sources, load_training_file
+    from sim_replay.training.config import build_sources, load_training_file
 
     seq = tmp_path / "otb" / "car1"
     (seq / "img").mkdir(parents=True)
@@ -265,7 +265,7 @@ def _moving_patch_video(path, n=30):
 
 
 def test_teacher_pseudo_labels_follow_real_motion_and_are_cached(tmp_path):
-    from sim_replay.training_data import teacher_sources, teacher_videos
+    from sim_replay.training.data import teacher_sources, teacher_videos
     from tracker.classical import OpenCVTracker
 
     clips = tmp_path / "clips"
@@ -353,7 +353,7 @@ def F_one_hot(idx):
 
 
 def test_teacher_source_from_a_training_file_with_nano(tmp_path, nano_models_dir):
-    from sim_replay.training_setup import build_sources, load_training_file
+    from sim_replay.training.config import build_sources, load_training_file
 
     clips = tmp_path / "clips"
     clips.mkdir()

@@ -97,7 +97,7 @@ def test_run_accepts_the_best_configuration(poor_study, scenario_files, tmp_path
     frames.mkdir()
     for i, f in enumerate(seq.frames):
         cv2.imwrite(str(frames / f"{i:04d}.png"), cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
-    from sim_replay.loopback import free_port
+    from sim_replay.flights.loopback import free_port
 
     port = free_port()
     mock = MockAutopilot(MockConfig(personality="ardupilot", listen=(f"udpin:127.0.0.1:{port}",),

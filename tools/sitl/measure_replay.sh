@@ -3,7 +3,7 @@
 #   usage: tools/sitl/measure_replay.sh SETUP OUT [replay options...]
 #   SETUP: ardupilot-gimbal | ardupilot-fixed | px4-sih
 # Needs ARDUPILOT_SITL (+ ARDUPILOT_SRC) or PX4_SITL (tools/sitl/README.md). The SITL is started from this
-# checkout (python -m sim_replay.sitl_process); REPLAY_PYTHONPATH (default: this checkout) chooses the code
+# checkout (python -m sim_replay.flights.sitl_process); REPLAY_PYTHONPATH (default: this checkout) chooses the code
 # that flies, so an older tree can be measured against the same SITL start. PX4 runs as instance 0
 # (system id 1, url udpin:127.0.0.1:14540).
 set -euo pipefail
@@ -17,7 +17,7 @@ case "$SETUP" in
     px4-sih)          args=(px4 --instance 0) ;;
     *) echo "error: unknown setup $SETUP" >&2; exit 2 ;;
 esac
-PYTHONPATH="$ROOT" "$PY" -m sim_replay.sitl_process "${args[@]}" --workdir "$OUT/sitl" > "$OUT/sitl.txt" 2>&1 &
+PYTHONPATH="$ROOT" "$PY" -m sim_replay.flights.sitl_process "${args[@]}" --workdir "$OUT/sitl" > "$OUT/sitl.txt" 2>&1 &
 sitl_pid=$!
 trap 'kill "$sitl_pid" 2>/dev/null || true; wait "$sitl_pid" 2>/dev/null || true' EXIT
 for _ in $(seq 120); do

@@ -11,7 +11,7 @@ strings. Two endpoints, both over real UDP on 127.0.0.1:
 
 Each returns a :class:`FuzzReport`; ``problems`` lists every broken invariant (an endpoint died or raised,
 a setpoint was non-finite or beyond the limits, the mock's state or parameters became invalid).
-``python -m sim_replay.mavlink_fuzz --frames 50000`` runs both and prints the reports as JSON.
+``python -m sim_replay.flights.mavlink_fuzz --frames 50000`` runs both and prints the reports as JSON.
 """
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ from typing import Any, Callable, Optional, Sequence
 import numpy as np
 
 from app.mavlink._pymavlink import mav
-from sim_replay.loopback import free_port
+from sim_replay.flights.loopback import free_port
 
 _INT_RANGES = {"int8_t": (-128, 127), "uint8_t": (0, 255), "int16_t": (-32768, 32767), "uint16_t": (0, 65535),
                "int32_t": (-2 ** 31, 2 ** 31 - 1), "uint32_t": (0, 2 ** 32 - 1),
@@ -330,7 +330,7 @@ def fuzz_follow_loop(n_frames: int, seed: int = 0, frames_per_s: float = 30.0) -
     from app.mavlink.config import CameraTrackingConfig, LinkConfig
     from control.config import ControlConfig
     from control.follow import Follower
-    from sim_replay.loopback import loopback_vehicle
+    from sim_replay.flights.loopback import loopback_vehicle
     from sim_replay.mock_autopilot import MockConfig
     from tracker.factory import create_tracker
 
@@ -409,8 +409,8 @@ def fuzz_follow_loop(n_frames: int, seed: int = 0, frames_per_s: float = 30.0) -
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """``python -m sim_replay.mavlink_fuzz [--frames N] [--seed S]``: both endpoints; exit 1 on a problem."""
-    p = argparse.ArgumentParser(prog="python -m sim_replay.mavlink_fuzz", description=__doc__.splitlines()[0])
+    """``python -m sim_replay.flights.mavlink_fuzz [--frames N] [--seed S]``: both endpoints; exit 1 on a problem."""
+    p = argparse.ArgumentParser(prog="python -m sim_replay.flights.mavlink_fuzz", description=__doc__.splitlines()[0])
     p.add_argument("--frames", type=int, default=50_000, help="hostile frames per endpoint (default 50000)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--endpoint", choices=("mock", "loop", "both"), default="both")

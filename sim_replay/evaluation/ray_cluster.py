@@ -1,6 +1,6 @@
 """Benchmark sequences as Ray tasks (``sglafollow benchmark --ray-address ADDRESS``).
 
-Each sequence is one Ray task (one CPU) running :func:`sim_replay.benchmark.compute_sequence`, the same function
+Each sequence is one Ray task (one CPU) running :func:`sim_replay.evaluation.benchmark.compute_sequence`, the same function
 the local worker processes run; the task returns boxes, times, scores (and the flight record through the link)
 and the calling process writes the files. What the cluster needs: this project installed on every node (the
 same version), and the sequences' image files readable at the same paths on every node (synthetic sequences
@@ -15,7 +15,7 @@ from common.errors import UserError
 from sim_replay.datasets.sequence import Sequence
 
 if TYPE_CHECKING:
-    from sim_replay.benchmark import BenchmarkConfig, SequenceOutput
+    from sim_replay.evaluation.benchmark import BenchmarkConfig, SequenceOutput
 
 INSTALL_HINT = "pip install sglafollow[cluster]  (or: pip install 'ray>=2.9')"
 
@@ -33,7 +33,7 @@ def require_ray() -> Any:
 def _task(sequence: Sequence, config: "BenchmarkConfig") -> tuple[str, Any]:
     """Body of a Ray task: ``("ok", SequenceOutput)``, or ``("error", message, sequence)`` for a user error (so
     it reaches the caller as a clean message rather than a remote traceback)."""
-    from sim_replay.benchmark import compute_sequence, init_worker
+    from sim_replay.evaluation.benchmark import compute_sequence, init_worker
 
     init_worker()
     try:

@@ -1,7 +1,7 @@
 """The follow-quality matrix: every scenario x autopilot personality x seed flown closed loop, one table row per
 scenario and personality, one column per goal of :data:`sim_replay.report.verdict.MATRIX_GOALS`.
 
-Each flight is :func:`sim_replay.closed_loop.fly` exactly as ``sglafollow replay`` flies it (mocked autopilot on
+Each flight is :func:`sim_replay.flights.closed_loop.fly` exactly as ``sglafollow replay`` flies it (mocked autopilot on
 its own loopback port, synthetic camera with the flight's seed, the app's follow loop, a flight record) and is
 scored with the report metrics (:func:`sim_replay.report.compute_metrics`) against the report's goals. A row
 meets a goal when every seed meets it, except ``reacquired`` whose goal is a share of the seeds (the mean of the
@@ -75,7 +75,7 @@ class FlightOutcome:
 
 def fly_job(job: FlightJob) -> FlightOutcome:
     """Fly one matrix flight and measure it (runs in a worker process; failures come back as ``error``)."""
-    from sim_replay.closed_loop import FlightOptions, control_for_scenario, fly
+    from sim_replay.flights.closed_loop import FlightOptions, control_for_scenario, fly
     from sim_replay.report.metrics import compute_metrics, write_metrics_json
     from sim_replay.report.verdict import flight_verdict
     from sim_replay.synthetic.scenario import load_scenario

@@ -43,11 +43,11 @@ from app.mavlink.config import LinkConfig
 from app.mavlink.errors import LinkError
 from app.mavlink.link import AutopilotLink
 from control.config import ControlConfig
-from sim_replay.closed_loop import advance_mock, control_for_scenario, point_gimbal, replay_link_config, wait_for
+from sim_replay.flights.closed_loop import advance_mock, control_for_scenario, point_gimbal, replay_link_config, wait_for
 from sim_replay.datasets.errors import DatasetError
 from sim_replay.datasets.sequence import Sequence
 from sim_replay.datasets.synthetic import SyntheticSequence
-from sim_replay.loopback import loopback_vehicle
+from sim_replay.flights.loopback import loopback_vehicle
 from sim_replay.mock_autopilot import MockAutopilot, MockConfig
 from sim_replay.mock_autopilot.config import DEFAULT_TELEMETRY_RATES_HZ
 from sim_replay.report.metrics import compute_metrics

@@ -13,10 +13,10 @@
   MIL is not deterministic even run to run (its sampler is not seeded by ``cv2.setRNGSeed``), so its results
   vary slightly between any two runs.
 * On a Ray cluster with ``ray_address``: the same per-sequence function (:func:`compute_sequence`) runs as
-  Ray tasks (one CPU each, :mod:`sim_replay.ray_cluster`); tasks return their results and this process writes
+  Ray tasks (one CPU each, :mod:`sim_replay.evaluation.ray_cluster`); tasks return their results and this process writes
   the files, so the output folder needs to exist only here.
 * Through the link with ``through_link``: each sequence also runs the follow loop and sends setpoints over
-  MAVLink to a mocked autopilot (:mod:`sim_replay.link_replay`); its flight record and controller statistics
+  MAVLink to a mocked autopilot (:mod:`sim_replay.flights.link_replay`); its flight record and controller statistics
   are written to ``<out>/link/<seq>_record.jsonl`` and ``<out>/link/<seq>.json`` (a sequence is complete only
   when both exist, together with its result files).
 * FPS: frames tracked (frames 1..N-1) divided by the tracker's time on them, per sequence and over all
@@ -40,7 +40,7 @@ import numpy as np
 from sim_replay.datasets.errors import DatasetError
 from sim_replay.datasets.sequence import Dataset, Sequence
 from sim_replay.evaluation.results_io import is_complete, read_values, write_sequence_results
-from sim_replay.link_replay import ControlStats, LinkReplayConfig, track_through_link
+from sim_replay.flights.link_replay import ControlStats, LinkReplayConfig, track_through_link
 from tracker.errors import TrackerInputError
 from tracker.interface import Tracker
 from tracker.spec import TrackerSpec
@@ -319,7 +319,7 @@ def run_benchmark(dataset: Dataset, out_dir: Path, config: BenchmarkConfig,
     if not todo:
         outputs = ()
     elif config.ray_address is not None:
-        from sim_replay.ray_cluster import run_on_ray
+        from sim_replay.evaluation.ray_cluster import run_on_ray
 
         outputs = run_on_ray(config.ray_address, todo, config)
     elif config.workers == 1:

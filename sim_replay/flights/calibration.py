@@ -28,6 +28,7 @@ from typing import Callable, Optional
 from app.mavlink.errors import CommandRejected, LinkError
 from app.mavlink.link import AutopilotLink
 from app.mavlink.modes import AutopilotKind
+from sim_replay.flights.simulation_commands import SimulationCommands
 
 GRAVITY_M_S2 = 9.80665
 #: Sample period of the measured responses (s).
@@ -204,7 +205,7 @@ def measure(link: AutopilotLink, plan: CalibrationPlan = CalibrationPlan(),
     """
     kind = link.autopilot
     m = Measurement(autopilot=kind.value if kind is not None else "unknown")
-    sim = link.simulation
+    sim = SimulationCommands(link)
     if kind is AutopilotKind.ARDUPILOT:
         _retry(lambda: sim.set_mode("GUIDED"), 90.0)
     log("refusal: take-off while disarmed")

@@ -219,12 +219,12 @@ def start_px4(instance: Optional[int] = None, workdir: Optional[Path] = None,
 
 
 def main(argv: Optional[list[str]] = None) -> int:
-    """``python -m sim_replay.sitl_process {ardupilot,px4} [--gimbal] [--instance N]``: start a SITL, print its
+    """``python -m sim_replay.flights.sitl_process {ardupilot,px4} [--gimbal] [--instance N]``: start a SITL, print its
     pymavlink URL and system id, and keep it running until interrupted (Ctrl-C / SIGTERM)."""
     import argparse
     import sys
 
-    p = argparse.ArgumentParser(prog="python -m sim_replay.sitl_process", description=main.__doc__)
+    p = argparse.ArgumentParser(prog="python -m sim_replay.flights.sitl_process", description=main.__doc__)
     p.add_argument("autopilot", choices=("ardupilot", "px4"))
     p.add_argument("--gimbal", action="store_true", help="ArduPilot: load copter-gimbal.parm (3-axis servo gimbal)")
     p.add_argument("--instance", type=int, help="instance number (default: a free one; PX4 0 has system id 1)")

@@ -38,7 +38,8 @@ from app.mavlink.link import AutopilotLink
 from app.mavlink.modes import AutopilotKind
 from common.errors import UserError
 from control.config import CameraConfig, ControlConfig
-from sim_replay.loopback import loopback_vehicle
+from sim_replay.flights.loopback import loopback_vehicle
+from sim_replay.flights.simulation_commands import SimulationCommands
 from sim_replay.mock_autopilot import MockAutopilot, MockConfig
 from sim_replay.mock_autopilot.config import GimbalModelConfig
 from sim_replay.synthetic.camera import CameraPose, SyntheticCamera
@@ -222,7 +223,7 @@ def fly(scenario: Scenario, tracker: Tracker, tracker_name: str, control: Contro
 
 def take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scenario) -> None:
     """Simulation only: follow mode, arm, take off to the scenario height, point the gimbal."""
-    sim = link.simulation
+    sim = SimulationCommands(link)
     height = scenario.vehicle.height_m
     kind = link.autopilot
     if kind is AutopilotKind.ARDUPILOT:

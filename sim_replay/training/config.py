@@ -181,7 +181,7 @@ def _teacher_factory(d: DataSpec) -> Callable[[], Any]:
 
 def build_sources(tf: TrainingFile, progress: bool = True) -> list[Any]:
     """The weighted training sources (:class:`tracker.training.data.WeightedSource`)."""
-    from sim_replay.training_data import (benchmark_videos, coco_videos, copy_paste_videos, image_files,
+    from sim_replay.training.data import (benchmark_videos, coco_videos, copy_paste_videos, image_files,
                                           render_synthetic_videos, teacher_sources, teacher_videos,
                                           trackingnet_videos, yolo_videos)
     from tracker.training.data import WeightedSource
@@ -222,7 +222,7 @@ def build_validation(tf: TrainingFile, progress: bool = True) -> tuple[Any, Call
     from sim_replay.evaluation.ope import evaluate_sequence
     from sim_replay.synthetic.open_loop import render_sequence
     from sim_replay.synthetic.scenario import load_scenario
-    from sim_replay.training_data import render_synthetic_videos
+    from sim_replay.training.data import render_synthetic_videos
     from tracker.sglatrack import SGLATrackConfig, SGLATrackTracker
     from tracker.training.data import PairSampler, WeightedSource
 
