@@ -1,4 +1,15 @@
-"""Replay harness: benchmark readers and evaluation, mocked autopilot, synthetic aerial camera.
+"""Simulation and evaluation harnesses: one subpackage per harness.
 
-``sim_replay`` may use ``tracker``, ``control`` and ``app``; nothing imports ``sim_replay`` back.
+- :mod:`sim_replay.datasets` - benchmark dataset readers (UAV123, GOT-10k, LaSOT, ... and synthetic sequences);
+- :mod:`sim_replay.evaluation` - the benchmark runner (local processes or Ray), one-pass evaluation, reports;
+- :mod:`sim_replay.synthetic` - the synthetic aerial camera and its scenarios;
+- :mod:`sim_replay.mock_autopilot` - the mocked ArduPilot / PX4 vehicle on loopback MAVLink;
+- :mod:`sim_replay.flights` - closed-loop and link-replay flights, the follow-quality matrix, SITL processes,
+  calibration of the mock, MAVLink fuzzing and the simulation-only arm / takeoff / mode commands;
+- :mod:`sim_replay.report` - the flight report of a flight record;
+- :mod:`sim_replay.tuning` - gain tuning (Optuna, locally or on Ray);
+- :mod:`sim_replay.training` - the training file and training data of ``sglafollow train``.
+
+``sim_replay`` may use ``common``, ``tracker``, ``control`` and ``app``; of the project, only ``app/commands``
+(the composition root of the command line) imports ``sim_replay`` back.
 """

@@ -37,6 +37,7 @@ from typing import Any, Callable, Iterable, Iterator, Optional
 
 import numpy as np
 
+from common.errors import UserError
 from sim_replay.datasets.errors import DatasetError
 from sim_replay.datasets.sequence import Dataset, Sequence
 from sim_replay.evaluation.results_io import is_complete, read_values, write_sequence_results
@@ -277,6 +278,17 @@ def init_worker() -> None:
     cv2.setNumThreads(1)
 
 
+def ray_task(sequence: Sequence, config: BenchmarkConfig) -> tuple[str, Any]:
+    """Body of a Ray task (:func:`sim_replay.evaluation.ray_cluster.run_on_ray`): ``("ok", SequenceOutput)``, or
+    ``("error", (message, sequence))`` for a user error (so it reaches the caller as a clean message rather than a
+    remote traceback)."""
+    init_worker()
+    try:
+        return "ok", compute_sequence(sequence, config)
+    except UserError as exc:
+        return "error", (str(exc), getattr(exc, "sequence", None))
+
+
 def _on_pool(sequences: list[Sequence], config: BenchmarkConfig) -> Iterator[SequenceOutput]:
     """:func:`compute_sequence` in ``config.workers`` processes, yielded in completion order."""
     with cf.ProcessPoolExecutor(max_workers=min(config.workers, len(sequences)),
@@ -321,7 +333,7 @@ def run_benchmark(dataset: Dataset, out_dir: Path, config: BenchmarkConfig,
     elif config.ray_address is not None:
         from sim_replay.evaluation.ray_cluster import run_on_ray
 
-        outputs = run_on_ray(config.ray_address, todo, config)
+        outputs = run_on_ray(config.ray_address, ray_task, todo, config)
     elif config.workers == 1:
         _tracker_for(config)  # fail early on a bad tracker name / checkpoint
         outputs = (compute_sequence(seq, config) for seq in todo)

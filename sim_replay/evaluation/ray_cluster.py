@@ -1,21 +1,21 @@
-"""Benchmark sequences as Ray tasks (``sglafollow benchmark --ray-address ADDRESS``).
+"""Benchmark sequences as Ray tasks (``sglafollow benchmark --ray-address ADDRESS``), and the Ray session the
+tuning's Ray backend shares.
 
-Each sequence is one Ray task (one CPU) running :func:`sim_replay.evaluation.benchmark.compute_sequence`, the same function
-the local worker processes run; the task returns boxes, times, scores (and the flight record through the link)
-and the calling process writes the files. What the cluster needs: this project installed on every node (the
-same version), and the sequences' image files readable at the same paths on every node (synthetic sequences
-travel as their recipe and are re-rendered by the task). Ray is optional: ``pip install sglafollow[cluster]``.
+Each sequence is one Ray task (one CPU) running the task function the caller passes
+(:func:`sim_replay.evaluation.benchmark.ray_task`, around the same per-sequence function the local worker
+processes run); the task returns boxes, times, scores (and the flight record through the link) and the calling
+process writes the files. This module knows nothing of the benchmark itself, so the benchmark may import it and
+not the other way round. What the cluster needs: this project installed on every node (the same version), and
+the sequences' image files readable at the same paths on every node (synthetic sequences travel as their recipe
+and are re-rendered by the task). Ray is optional: ``pip install sglafollow[cluster]``.
 """
 from __future__ import annotations
 
 import contextlib
-from typing import TYPE_CHECKING, Any, Iterator
+from typing import Any, Callable, Iterator
 
 from common.errors import UserError
 from sim_replay.datasets.sequence import Sequence
-
-if TYPE_CHECKING:
-    from sim_replay.evaluation.benchmark import BenchmarkConfig, SequenceOutput
 
 INSTALL_HINT = "pip install sglafollow[cluster]  (or: pip install 'ray>=2.9')"
 
@@ -30,20 +30,14 @@ def require_ray() -> Any:
     return ray
 
 
-def _task(sequence: Sequence, config: "BenchmarkConfig") -> tuple[str, Any]:
-    """Body of a Ray task: ``("ok", SequenceOutput)``, or ``("error", message, sequence)`` for a user error (so
-    it reaches the caller as a clean message rather than a remote traceback)."""
-    from sim_replay.evaluation.benchmark import compute_sequence, init_worker
+def run_on_ray(address: str, task: Callable[[Sequence, Any], tuple[str, Any]], sequences: list[Sequence],
+               config: Any) -> Iterator[Any]:
+    """Run ``task(sequence, config)`` for each of ``sequences`` on the Ray cluster at ``address`` and yield the
+    outputs in completion order.
 
-    init_worker()
-    try:
-        return "ok", compute_sequence(sequence, config)
-    except UserError as exc:
-        return "error", (str(exc), getattr(exc, "sequence", None))
-
-
-def run_on_ray(address: str, sequences: list[Sequence], config: "BenchmarkConfig") -> Iterator["SequenceOutput"]:
-    """Run ``sequences`` on the Ray cluster at ``address`` and yield their outputs in completion order.
+    ``task`` (a module-level function, so that Ray can ship it) returns ``("ok", output)``, or
+    ``("error", (message, sequence name))`` for a user error, raised here as a :class:`DatasetError` (a clean
+    message rather than a remote traceback).
 
     ``address`` is passed to ``ray.init``: ``auto`` (the cluster this machine belongs to), ``HOST:6379``,
     ``ray://HOST:10001`` (Ray Client), or ``local`` (start a new Ray instance on this machine). A Ray session
@@ -53,7 +47,7 @@ def run_on_ray(address: str, sequences: list[Sequence], config: "BenchmarkConfig
     from sim_replay.datasets.errors import DatasetError
 
     with ray_session(address) as ray:
-        remote = ray.remote(num_cpus=1)(_task)
+        remote = ray.remote(num_cpus=1)(task)
         pending = [remote.remote(seq, config) for seq in sequences]
         try:
             while pending:
