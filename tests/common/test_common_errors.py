@@ -1,14 +1,12 @@
 """One base for every user mistake: each error class of the project is a :class:`common.errors.UserError` unless
 it is listed below as a runtime failure that is not the user's to fix; the command line catches that one base
-(exit 2, one line, no traceback) whichever package raised it; and the shared package keeps the import
-direction (``common`` imports nothing of the project; ``tracker`` and ``control`` import only ``common``)."""
+(exit 2, one line, no traceback) whichever package raised it. (That ``common`` imports nothing of the project and
+``tracker`` and ``control`` only ``common`` is checked over the whole import graph in test_import_graph.py.)"""
 from __future__ import annotations
 
-import ast
 import importlib
 import inspect
 import pkgutil
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -17,7 +15,6 @@ import pytest
 from app.cli import main
 from common.errors import UserError
 
-ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("common", "tracker", "control", "app", "sim_replay")
 
 #: Error classes that are not user mistakes, with the reason; every other error class must be a UserError.
@@ -103,27 +100,3 @@ def test_the_command_line_reports_every_package_s_user_error_as_one_line_and_exi
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("sglafollow: error: "), err
     assert expected.replace("FILE", str(path)) in lines[0], err
-
-
-def _project_imports(path: Path) -> set[str]:
-    tree = ast.parse(path.read_text(encoding="utf-8"))
-    names = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            names.update(a.name.split(".")[0] for a in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            names.add(node.module.split(".")[0])
-    return names & set(PACKAGES)
-
-
-@pytest.mark.parametrize("package, allowed", [
-    ("common", {"common"}),
-    ("tracker", {"tracker", "common"}),
-    ("control", {"control", "common"}),
-])
-def test_the_shared_package_keeps_the_import_direction(package, allowed):
-    files = sorted((ROOT / package).rglob("*.py"))
-    assert files
-    for f in files:
-        wrong = _project_imports(f) - allowed
-        assert not wrong, f"{f.relative_to(ROOT)} imports {sorted(wrong)}; {package} may import only {sorted(allowed)}"
