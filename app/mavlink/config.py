@@ -156,7 +156,7 @@ def validate_link_config(cfg: LinkConfig) -> None:
         raise _fail("command_retries", cfg.command_retries, "must be an integer >= 0")
     if not isinstance(cfg.stream_rates_hz, dict):
         raise _fail("stream_rates_hz", cfg.stream_rates_hz, "must be a mapping MESSAGE_NAME -> Hz")
-    from app.mavlink._pymavlink import mav
+    from app.mavlink.dialect import mav
 
     for name, rate in cfg.stream_rates_hz.items():
         if f"MAVLINK_MSG_ID_{name}" not in vars(mav):

@@ -17,7 +17,7 @@ import math
 import time
 from typing import TYPE_CHECKING, Any
 
-from app.mavlink._pymavlink import mav
+from app.mavlink.dialect import mav
 from app.mavlink.config import GimbalConfig
 from app.mavlink.errors import LinkError
 from app.mavlink.gimbal_attitude import horizon_angles

@@ -26,7 +26,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from app.mavlink._pymavlink import mav
+from app.mavlink.dialect import mav
 from app.mavlink.geometry import quaternion_to_euler, wrap_pi
 from control.camera_model import ned_from_body, rot_x, rot_y, rot_z
 

@@ -32,7 +32,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
-from app.mavlink._pymavlink import mav, mavutil
+from app.mavlink.dialect import mav, mavutil
 from app.mavlink.camera_tracking import CameraTrackingServer
 from app.mavlink.commands import CommandAck, CommandSender
 from app.mavlink.config import LinkConfig

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import Enum
 
-from app.mavlink._pymavlink import mav
+from app.mavlink.dialect import mav
 
 
 class AutopilotKind(str, Enum):

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from app.mavlink._pymavlink import mav
+from app.mavlink.dialect import mav
 from app.mavlink.modes import FOLLOW_MODE, AutopilotKind
 from app.mavlink.telemetry import Telemetry
 

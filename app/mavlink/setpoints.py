@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from app.mavlink._pymavlink import mav
+from app.mavlink.dialect import mav
 from app.mavlink.config import SetpointLimits
 from app.mavlink.modes import AutopilotKind
 

@@ -29,7 +29,7 @@ from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
 
-from app.mavlink._pymavlink import mav
+from app.mavlink.dialect import mav
 from sim_replay.flights.loopback import free_port
 
 _INT_RANGES = {"int8_t": (-128, 127), "uint8_t": (0, 255), "int16_t": (-32768, 32767), "uint16_t": (0, 65535),

@@ -11,7 +11,7 @@ import math
 import time
 from typing import Callable
 
-from app.mavlink._pymavlink import mav
+from app.mavlink.dialect import mav
 from app.mavlink.commands import CommandAck
 from app.mavlink.errors import CommandRejected, LinkError
 from app.mavlink.link import AutopilotLink

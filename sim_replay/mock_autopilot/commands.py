@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import Any, Callable
 
-from app.mavlink._pymavlink import mav
+from app.mavlink.dialect import mav
 from app.mavlink.gimbal_attitude import GimbalAttitude, body_relative_angles
 from app.mavlink.geometry import wrap_pi
 from app.mavlink.modes import PX4_MAIN_AUTO, AutopilotKind

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from app.mavlink._pymavlink import mav
+from app.mavlink.dialect import mav
 from app.mavlink.modes import AutopilotKind
 from sim_replay.mock_autopilot.personality import decode_param, encode_param
 from sim_replay.mock_autopilot.transport import MockLink

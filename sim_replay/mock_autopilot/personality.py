@@ -8,7 +8,7 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 
-from app.mavlink._pymavlink import mav
+from app.mavlink.dialect import mav
 from app.mavlink.modes import AutopilotKind, custom_mode_for, mode_name, px4_custom_mode, PX4_MAIN_AUTO
 
 #: Vehicle behaviour classes a mode can map to.

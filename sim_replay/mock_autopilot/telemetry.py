@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import Any, Callable
 
-from app.mavlink._pymavlink import mav
+from app.mavlink.dialect import mav
 from app.mavlink.geometry import euler_to_quaternion, rotation_to_quaternion, wrap_pi
 from app.mavlink.modes import AutopilotKind
 from control.camera_model import ned_from_body, rot_y, rot_z

@@ -13,7 +13,7 @@ import random
 import time
 from typing import Any, Callable
 
-from app.mavlink._pymavlink import mavutil
+from app.mavlink.dialect import mavutil
 from app.mavlink.signing import install_verify_first_signing
 from sim_replay.mock_autopilot.config import FaultConfig
 

@@ -21,7 +21,7 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from app.mavlink._pymavlink import mav
+from app.mavlink.dialect import mav
 from app.mavlink.geometry import body_to_ned_xy, wrap_pi
 from app.mavlink.modes import AutopilotKind
 from sim_replay.mock_autopilot.clock import SimClock

@@ -7,7 +7,7 @@ from typing import Any, Iterator, Optional
 import numpy as np
 
 from app.follow_loop import FollowLoop, LoopConfig
-from app.mavlink._pymavlink import mav
+from app.mavlink.dialect import mav
 from app.mavlink.config import CameraTrackingConfig
 from app.frame_sources import Frame
 from control.config import ControlConfig

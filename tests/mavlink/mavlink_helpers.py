@@ -6,7 +6,7 @@ from typing import Any, Callable
 
 import pytest
 
-from app.mavlink._pymavlink import mavutil
+from app.mavlink.dialect import mavutil
 from app.mavlink.config import LinkConfig
 from app.mavlink.link import AutopilotLink
 from sim_replay.flights.loopback import free_port

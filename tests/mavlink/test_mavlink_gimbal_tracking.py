@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from app.mavlink._pymavlink import mav
+from app.mavlink.dialect import mav
 from app.mavlink.camera_tracking import StopTrackingRequest, TrackRectangleRequest, TrackingStatus
 from app.mavlink.config import CameraTrackingConfig, GimbalConfig
 from sim_replay.mock_autopilot import GimbalModelConfig

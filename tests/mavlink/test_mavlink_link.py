@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from app.mavlink._pymavlink import mav
+from app.mavlink.dialect import mav
 from app.mavlink.config import LinkConfig, link_config_from_mapping
 from app.mavlink.errors import CommandRejected, DiscoveryTimeout, LinkConfigError
 from app.mavlink.link import AutopilotLink

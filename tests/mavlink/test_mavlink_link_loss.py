@@ -13,7 +13,7 @@ import pytest
 
 import time
 
-from app.mavlink._pymavlink import mav
+from app.mavlink.dialect import mav
 
 from loop_helpers import Replies, gcs_setup, mil_loop, run_until, scene_frames
 from mavlink_helpers import wait_until

@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from app.mavlink._pymavlink import mav
+from app.mavlink.dialect import mav
 from app.mavlink.config import CameraTrackingConfig, LinkConfig, SigningConfig
 from app.mavlink.errors import LinkConfigError
 from app.mavlink.link import AutopilotLink

@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from app.mavlink._pymavlink import mav
+from app.mavlink.dialect import mav
 from app.mavlink.config import CameraTrackingConfig, LinkConfig, SigningConfig
 from app.mavlink.link import AutopilotLink
 from app.mavlink.signing import check_signature_verify_first, signing_timestamp_now

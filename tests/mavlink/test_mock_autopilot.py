@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from app.mavlink._pymavlink import mav
+from app.mavlink.dialect import mav
 from app.mavlink.modes import px4_custom_mode, PX4_MAIN_POSCTL
 from sim_replay.mock_autopilot import FaultConfig
 from sim_replay.flights.simulation_commands import SimulationCommands

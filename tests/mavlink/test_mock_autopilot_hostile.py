@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from app.mavlink._pymavlink import mav
+from app.mavlink.dialect import mav
 
 from mavlink_helpers import recv_type, wait_until
 

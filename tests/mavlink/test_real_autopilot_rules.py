@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from app.mavlink._pymavlink import mav
+from app.mavlink.dialect import mav
 from app.mavlink.config import GimbalConfig
 from app.mavlink.geometry import euler_to_quaternion
 from app.mavlink.telemetry import Telemetry, update_telemetry

@@ -23,7 +23,7 @@ from pathlib import Path
 import pytest
 
 from app.demo_video import generate_demo_clip
-from app.mavlink._pymavlink import mav, mavutil
+from app.mavlink.dialect import mav, mavutil
 from app.mavlink.modes import AutopilotKind, custom_mode_for
 from sim_replay.flights.sitl_process import SitlProcess
 

@@ -1,4 +1,5 @@
-"""The one place that imports pymavlink for the ``app`` package, always in MAVLink 2 mode.
+"""The one place that imports pymavlink, always in MAVLink 2 mode: for the ``app`` package and for the code that
+speaks MAVLink beside it (the mocked autopilot, the fuzzers, the tests), which import ``mav`` / ``mavutil`` from here.
 
 pymavlink picks MAVLink 1 or 2 framing when ``pymavlink.mavutil`` is first imported, from the
 ``MAVLINK20`` environment variable. The camera-tracking and gimbal-v2 messages exist only in MAVLink 2,
