@@ -337,7 +337,7 @@ def main() -> None:
                 print(f"| {kind} | {ms:.3f} | {100 * ms / total:.0f} % |")
 
     if args.auc:
-        from sim_replay.evaluation.backend_accuracy import synthetic_auc
+        from sim_replay.benchmarking.backend_accuracy import synthetic_auc
 
         lowp = [b for b in backends if b != "eager"]
         acc = synthetic_auc(checkpoint, lowp, max_frames=args.auc_frames)

@@ -50,10 +50,10 @@ def _link_config(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from sim_replay.evaluation.benchmark import BenchmarkConfig, SequenceRun, check_dataset_identity, run_benchmark
+    from sim_replay.benchmarking.benchmark import BenchmarkConfig, SequenceRun, check_dataset_identity, run_benchmark
     from sim_replay.evaluation.report import evaluate_results
     from sim_replay.flights.link_replay import format_control_table
-    from sim_replay.evaluation.ray_cluster import require_ray
+    from sim_replay.benchmarking.ray_cluster import require_ray
     from tracker.factory import build_tracker
 
     from app.output_paths import check_output_dir

@@ -199,7 +199,7 @@ def run(args: argparse.Namespace) -> int:
 
     setup, space, holdout, what, notes = _closed_loop(args) if args.scenarios else _offline(args)
     if args.ray_address is not None:
-        from sim_replay.evaluation.ray_cluster import require_ray
+        from sim_replay.benchmarking.ray_cluster import require_ray
 
         require_ray()
     out = Path(args.out)

@@ -1,9 +1,8 @@
-"""Tracker evaluation on benchmark datasets (``sglafollow benchmark`` / ``evaluate``).
+"""Scoring of tracker results (``sglafollow evaluate``, the end of ``sglafollow benchmark``).
 
 One-pass evaluation (success / precision / normalised precision, :mod:`.ope`), result files (:mod:`.results_io`),
-reports (:mod:`.report`) and plots (:mod:`.plots`), imported here; the benchmark runner (:mod:`.benchmark`), its
-Ray tasks (:mod:`.ray_cluster`) and the accuracy guard of the inference backends (:mod:`.backend_accuracy`) are
-imported by their own module path. The dataset readers are :mod:`sim_replay.datasets`.
+reports (:mod:`.report`) and plots (:mod:`.plots`). The benchmark runner that writes the results is
+:mod:`sim_replay.benchmarking`; the dataset readers are :mod:`sim_replay.datasets`.
 """
 from sim_replay.evaluation.ope import (CENTER_THRESHOLDS_PX, NORM_CENTER_THRESHOLDS, OVERLAP_THRESHOLDS,
                                        InvalidGTPolicy, Scores, average_scores, evaluate_sequence,

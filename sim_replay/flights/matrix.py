@@ -79,7 +79,7 @@ def fly_job(job: FlightJob) -> FlightOutcome:
     from sim_replay.report.metrics import compute_metrics, write_metrics_json
     from sim_replay.report.verdict import flight_verdict
     from sim_replay.synthetic.scenario import load_scenario
-    from sim_replay.tuning.flights import cached_tracker
+    from sim_replay.worker_process import cached_tracker
     from app.flight_record import read_record
 
     started = time.monotonic()
@@ -213,10 +213,10 @@ def fly_matrix(jobs: Sequence[FlightJob], out_dir: Path, workers: int, settings:
         for i, job in enumerate(jobs):
             finished(i, fly_job(job))
     else:
-        from sim_replay.tuning.study import init_trial_process
+        from sim_replay.worker_process import init_quiet_worker
 
         with cf.ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=mp.get_context("spawn"),
-                                    initializer=init_trial_process) as pool:
+                                    initializer=init_quiet_worker) as pool:
             futures = {pool.submit(fly_job, job): i for i, job in enumerate(jobs)}
             for future in cf.as_completed(futures):
                 finished(futures[future], future.result())

@@ -72,10 +72,10 @@ def compare(holdout: Any, tuned_values: Mapping[str, Any], what: str, workers: i
     setup with the held-out flights), in ``workers`` processes."""
     jobs = [(one, values) for one in holdout.split() for values in ({}, dict(tuned_values))]
     if workers > 1:
-        from sim_replay.tuning.study import init_trial_process
+        from sim_replay.worker_process import init_quiet_worker
 
         with cf.ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=mp.get_context("spawn"),
-                                    initializer=init_trial_process) as pool:
+                                    initializer=init_quiet_worker) as pool:
             results = list(pool.map(_evaluate, *zip(*jobs)))
     else:
         results = [_evaluate(s, v) for s, v in jobs]

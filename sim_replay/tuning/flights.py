@@ -25,22 +25,11 @@ from sim_replay.tuning.metrics import CLOSED_LOOP_METRICS, FlightReport, Metric
 from sim_replay.tuning.objective import Objective
 from sim_replay.tuning.space import apply_values
 from sim_replay.tuning.trial import Checkpoints, FlightScore, Reporter, TrialOutcome, outcome, score_flight
+from sim_replay.worker_process import cached_tracker
 from tracker.interface import Tracker
 from tracker.spec import TrackerSpec
 
 PERSONALITIES = ("ardupilot", "px4")
-
-_TRACKERS: dict[TrackerSpec, Tracker] = {}
-
-
-def cached_tracker(spec: TrackerSpec) -> Tracker:
-    """One tracker per process and spec: a flight's target selection re-initialises it."""
-    from tracker.factory import build_tracker
-
-    if spec not in _TRACKERS:
-        _TRACKERS[spec] = build_tracker(spec)
-    return _TRACKERS[spec]
-
 
 def read_flight(record_path: Path, desired_distance_m: float) -> FlightReport:
     """Report metrics and series of a (possibly still growing) flight record."""

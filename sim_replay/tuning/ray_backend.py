@@ -24,7 +24,7 @@ import sys
 from pathlib import Path
 from typing import Any, Optional
 
-from sim_replay.evaluation.ray_cluster import ray_session
+from sim_replay.benchmarking.ray_cluster import ray_session
 from sim_replay.tuning.pruning import ray_stopper
 from sim_replay.tuning.space import SearchSpace
 from sim_replay.tuning.study import (FAILURE_ATTR, PRUNED_AT_ATTR, PreparedStudy, StudyOptions, failure_reason,
@@ -55,7 +55,7 @@ def trainable(config: dict[str, Any], setup: TrialSetup, space: SearchSpace) -> 
     """Body of one Ray trial: the study's trial function on the values Ray's ``OptunaSearch`` proposed."""
     from ray import tune
 
-    from sim_replay.evaluation.benchmark import init_worker
+    from sim_replay.worker_process import init_worker
 
     init_worker()
     multi = setup.objective.multi.enabled

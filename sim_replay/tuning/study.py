@@ -27,6 +27,7 @@ from typing import Any, Callable, Optional
 from common.errors import UserError
 from sim_replay.tuning.space import SearchSpace, values_of
 from sim_replay.tuning.trial import TrialSetup, run_trial
+from sim_replay.worker_process import init_quiet_worker
 
 SETUP_ATTR = "sglafollow_setup"
 DEFAULT_STUDY_NAME = "sglafollow-tune"
@@ -245,14 +246,6 @@ def run_worker(setup: TrialSetup, space: SearchSpace, options: StudyOptions, tri
             on_trial(frozen)
 
 
-def init_trial_process() -> None:
-    """Initialiser of a trial process: one torch and one OpenCV thread, only errors logged."""
-    from sim_replay.evaluation.benchmark import init_worker
-
-    init_worker()
-    logging.basicConfig(level=logging.ERROR)
-
-
 def run_local(setup: TrialSetup, space: SearchSpace, options: StudyOptions, prepared: PreparedStudy,
               on_trial: Callable[[Any], None]) -> None:
     """Run the remaining trials on this machine with ``options.workers`` processes; ``on_trial(frozen)`` is
@@ -277,7 +270,7 @@ def run_local(setup: TrialSetup, space: SearchSpace, options: StudyOptions, prep
     before = len(study.trials)
     seen = {t.number for t in study.get_trials(deepcopy=False) if t.state.is_finished()}
     with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                                initializer=init_trial_process) as pool:
+                                initializer=init_quiet_worker) as pool:
         futures = [pool.submit(run_worker, setup, space, options, n, worker_seed(options.sampler_seed, before, i))
                    for i, n in enumerate(share)]
         try:

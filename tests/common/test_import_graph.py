@@ -1,7 +1,8 @@
 """The project's import graph (ast over every ``.py`` file of its packages): no cycle between modules, and the
 import direction ``sim_replay`` -> ``app`` -> ``control`` / ``tracker`` -> ``common``, where of ``app`` only
 ``app/commands`` (the composition root of the command line) may import ``sim_replay``; the production link has
-no arm, takeoff or mode-change path (those are :mod:`sim_replay.flights.simulation_commands`).
+no arm, takeoff or mode-change path (those are :mod:`sim_replay.flights.simulation_commands`); and no cycle
+between the packages, each subpackage of ``sim_replay`` counted as one.
 
 Every import counts, also one inside a function (a lazy import still closes a cycle at run time), except those
 under ``if TYPE_CHECKING:`` (never executed). ``from package import name`` is an edge to the submodule when
@@ -160,6 +161,29 @@ def test_the_graph_covers_every_package_and_sees_lazy_imports(graph):
 def test_no_import_cycle_between_modules(graph):
     found = cycles(graph)
     assert not found, "import cycles (each list imports itself round): " + "; ".join(
+        " <-> ".join(c) for c in found)
+
+
+def _unit(module: str) -> str:
+    """The layer a module belongs to: a subpackage (or top module) of ``sim_replay``, ``app.commands`` (the
+    composition root, above ``sim_replay``), or a top-level package."""
+    parts = module.split(".")
+    if parts[0] == "sim_replay":
+        return ".".join(parts[:2])
+    if module == "app.commands" or module.startswith("app.commands."):
+        return "app.commands"
+    return parts[0]
+
+
+def test_the_packages_and_the_sim_replay_harnesses_are_layered(graph):
+    """No cycle between packages either: each subpackage of ``sim_replay`` (one harness) builds on those below
+    it (e.g. benchmarking -> flights -> report -> evaluation), never the other way round."""
+    layers: dict[str, set[str]] = {}
+    for module, targets in graph.items():
+        layers.setdefault(_unit(module), set()).update(_unit(t) for t in targets if _unit(t) != _unit(module))
+    assert {"sim_replay.flights", "sim_replay.benchmarking", "sim_replay.mock_autopilot"} <= set(layers)
+    found = cycles(layers)
+    assert not found, "packages that import each other (through some of their modules): " + "; ".join(
         " <-> ".join(c) for c in found)
 
 

@@ -7,7 +7,7 @@ import json
 import pytest
 
 from app.cli import main
-from sim_replay.evaluation.benchmark import link_files
+from sim_replay.benchmarking.benchmark import link_files
 from sim_replay.evaluation.results_io import read_result_boxes
 
 SCENARIO = """

@@ -1,4 +1,4 @@
-"""``sglafollow benchmark`` / :mod:`sim_replay.evaluation.benchmark` with the real OpenCV MIL tracker on generated JPEGs."""
+"""``sglafollow benchmark`` / :mod:`sim_replay.benchmarking.benchmark` with the real OpenCV MIL tracker on generated JPEGs."""
 from __future__ import annotations
 
 import json
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from sim_replay.evaluation.benchmark import BenchmarkConfig, run_benchmark
+from sim_replay.benchmarking.benchmark import BenchmarkConfig, run_benchmark
 from sim_replay.datasets import DatasetError, load_dataset
 from sim_replay.evaluation.results_io import read_result_boxes, read_values
 from tracker.interface import Tracker, TrackResult

@@ -114,7 +114,7 @@ def test_fp16_graphs_of_cuda_fp16_on_the_cpu(golden_checkpoint, golden_sequence)
                     reason="needs a CPU with bfloat16 units and the shipped weights")
 @pytest.mark.slow
 def test_reduced_precision_keeps_the_synthetic_benchmark_auc():
-    from sim_replay.evaluation.backend_accuracy import synthetic_auc
+    from sim_replay.benchmarking.backend_accuracy import synthetic_auc
 
     rows = synthetic_auc(str(project_weights()), LOWP_BACKENDS,
                          sequences=["default", "occlusion_trees", "distractor_crossing"], max_frames=100)

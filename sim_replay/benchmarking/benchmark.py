@@ -13,7 +13,7 @@
   MIL is not deterministic even run to run (its sampler is not seeded by ``cv2.setRNGSeed``), so its results
   vary slightly between any two runs.
 * On a Ray cluster with ``ray_address``: the same per-sequence function (:func:`compute_sequence`) runs as
-  Ray tasks (one CPU each, :mod:`sim_replay.evaluation.ray_cluster`); tasks return their results and this process writes
+  Ray tasks (one CPU each, :mod:`sim_replay.benchmarking.ray_cluster`); tasks return their results and this process writes
   the files, so the output folder needs to exist only here.
 * Through the link with ``through_link``: each sequence also runs the follow loop and sends setpoints over
   MAVLink to a mocked autopilot (:mod:`sim_replay.flights.link_replay`); its flight record and controller statistics
@@ -42,6 +42,7 @@ from sim_replay.datasets.errors import DatasetError
 from sim_replay.datasets.sequence import Dataset, Sequence
 from sim_replay.evaluation.results_io import is_complete, read_values, write_sequence_results
 from sim_replay.flights.link_replay import ControlStats, LinkReplayConfig, track_through_link
+from sim_replay.worker_process import init_worker
 from tracker.errors import TrackerInputError
 from tracker.interface import Tracker
 from tracker.spec import TrackerSpec
@@ -269,17 +270,8 @@ def check_dataset_identity(out_dir: Path, identity: dict[str, Any]) -> None:
     path.write_text(json.dumps(identity) + "\n", encoding="utf-8")
 
 
-def init_worker() -> None:
-    """One torch thread and one OpenCV thread (each worker process / Ray task runs one sequence at a time)."""
-    import cv2
-    import torch
-
-    torch.set_num_threads(1)
-    cv2.setNumThreads(1)
-
-
 def ray_task(sequence: Sequence, config: BenchmarkConfig) -> tuple[str, Any]:
-    """Body of a Ray task (:func:`sim_replay.evaluation.ray_cluster.run_on_ray`): ``("ok", SequenceOutput)``, or
+    """Body of a Ray task (:func:`sim_replay.benchmarking.ray_cluster.run_on_ray`): ``("ok", SequenceOutput)``, or
     ``("error", (message, sequence))`` for a user error (so it reaches the caller as a clean message rather than a
     remote traceback)."""
     init_worker()
@@ -331,7 +323,7 @@ def run_benchmark(dataset: Dataset, out_dir: Path, config: BenchmarkConfig,
     if not todo:
         outputs = ()
     elif config.ray_address is not None:
-        from sim_replay.evaluation.ray_cluster import run_on_ray
+        from sim_replay.benchmarking.ray_cluster import run_on_ray
 
         outputs = run_on_ray(config.ray_address, ray_task, todo, config)
     elif config.workers == 1:

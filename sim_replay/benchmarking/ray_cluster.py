@@ -2,7 +2,7 @@
 tuning's Ray backend shares.
 
 Each sequence is one Ray task (one CPU) running the task function the caller passes
-(:func:`sim_replay.evaluation.benchmark.ray_task`, around the same per-sequence function the local worker
+(:func:`sim_replay.benchmarking.benchmark.ray_task`, around the same per-sequence function the local worker
 processes run); the task returns boxes, times, scores (and the flight record through the link) and the calling
 process writes the files. This module knows nothing of the benchmark itself, so the benchmark may import it and
 not the other way round. What the cluster needs: this project installed on every node (the same version), and

@@ -6,7 +6,7 @@ from dataclasses import dataclass, replace
 from typing import Optional, Sequence
 
 
-from sim_replay.evaluation.benchmark import track_sequence
+from sim_replay.benchmarking.benchmark import track_sequence
 from sim_replay.datasets import load_dataset
 from sim_replay.evaluation.ope import average_scores, evaluate_sequence
 from tracker.sglatrack import SGLATrackConfig, SGLATrackTracker
