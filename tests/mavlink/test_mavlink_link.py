@@ -209,8 +209,9 @@ def test_gate_requires_armed_airborne_and_follow_mode(harness):
     mock, ports = harness.mock("ardupilot")
     link = harness.link(ports[0])
     assert "disarmed" in link.can_command.reason
-    SimulationCommands(link).set_mode("GUIDED")
-    SimulationCommands(link).arm()
+    sim = SimulationCommands(link)
+    sim.set_mode("GUIDED")
+    sim.arm()
     wait_until(lambda: link.telemetry.armed, 5, "armed")
     assert "not airborne" in link.can_command.reason
     assert not link.send_velocity_body(1.0, 0.0, 0.0, 0.0)

@@ -76,17 +76,18 @@ def test_px4_refuses_offboard_without_stream_and_fails_safe(harness, manual_cont
     # (measured on PX4 SITL SIH: offboard loss -> RTL).
     mock, ports = harness.mock("px4", manual_control=manual_control)
     link = harness.link(ports[0])
-    SimulationCommands(link).arm()
-    SimulationCommands(link).takeoff(4.0)
-    SimulationCommands(link).wait_until(lambda t: t.mode == "HOLD", 20)
+    sim = SimulationCommands(link)
+    sim.arm()
+    sim.takeoff(4.0)
+    sim.wait_until(lambda t: t.mode == "HOLD", 20)
     with pytest.raises(Exception, match="TEMPORARILY_REJECTED"):
-        SimulationCommands(link).set_mode("OFFBOARD")
+        sim.set_mode("OFFBOARD")
     assert any("Offboard" in text for _, text in mock.statustexts)
     end = time.monotonic() + 1.6 / mock.cfg.speedup
     while time.monotonic() < end:
         link.offer_offboard()
         time.sleep(0.03)
-    SimulationCommands(link).set_mode("OFFBOARD")
+    sim.set_mode("OFFBOARD")
     assert mock.snapshot()[0] == "OFFBOARD"
     wait_until(lambda: mock.snapshot()[0] == failsafe_mode, 5, "COM_OF_LOSS_T failsafe")
     t_last = mock.setpoints_since(0.0)[-1].sim_time_s

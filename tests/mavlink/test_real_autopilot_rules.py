@@ -107,9 +107,10 @@ def test_px4_takeoff_altitude_is_amsl_once_home_is_known(harness) -> None:
     link = harness.link(ports[0], stream_rates_hz={"HEARTBEAT": 4.0, "GLOBAL_POSITION_INT": 10.0,
                                                    "EXTENDED_SYS_STATE": 4.0, "HOME_POSITION": 0.0})
     assert link.telemetry.home_alt_amsl_m is None
-    SimulationCommands(link).arm()
-    SimulationCommands(link).takeoff(8.0)
-    t = SimulationCommands(link).wait_until(lambda t: (t.relative_alt_m or 0.0) > 7.5, 30.0)
+    sim = SimulationCommands(link)
+    sim.arm()
+    sim.takeoff(8.0)
+    t = sim.wait_until(lambda t: (t.relative_alt_m or 0.0) > 7.5, 30.0)
     assert t.home_alt_amsl_m == pytest.approx(mock.home[2], abs=0.01)
 
 
@@ -118,9 +119,10 @@ def test_px4_takeoff_without_home_fails_clearly_and_sends_nothing(harness) -> No
     mock, ports = harness.mock("px4", telemetry_rates_hz=rates)
     link = harness.link(ports[0], stream_rates_hz={"HEARTBEAT": 4.0, "HOME_POSITION": 0.0})
     link.request_message = lambda name, timeout_s=2.0: None  # an autopilot that never reports home
-    SimulationCommands(link).arm()
+    sim = SimulationCommands(link)
+    sim.arm()
     with pytest.raises(Exception, match="no HOME_POSITION within 1 s"):
-        SimulationCommands(link).takeoff(8.0, home_timeout_s=1.0)
+        sim.takeoff(8.0, home_timeout_s=1.0)
     assert mock.snapshot()[2].altitude_m < 0.1
 
 

@@ -45,9 +45,10 @@ def test_px4_takeoff_climbs_to_the_requested_height(px4_sitl: SitlProcess) -> No
         time.sleep(0.5)
     link = _link(px4_sitl)
     try:
-        SimulationCommands(link).arm(retry_for_s=60.0)
-        SimulationCommands(link).takeoff(15.0)
-        t = SimulationCommands(link).wait_until(lambda t: (t.relative_alt_m or 0.0) > 14.5, 60.0)
+        sim = SimulationCommands(link)
+        sim.arm(retry_for_s=60.0)
+        sim.takeoff(15.0)
+        t = sim.wait_until(lambda t: (t.relative_alt_m or 0.0) > 14.5, 60.0)
         assert t.home_alt_amsl_m is not None
         assert "Using default takeoff altitude" not in px4_sitl.log_tail(200_000)
     finally:
