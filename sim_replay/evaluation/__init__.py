@@ -1,4 +1,9 @@
-"""One-pass evaluation (success / precision / normalised precision), result files, reports and plots."""
+"""Scoring of tracker results (``sglafollow evaluate``, the end of ``sglafollow benchmark``).
+
+One-pass evaluation (success / precision / normalised precision, :mod:`.ope`), result files (:mod:`.results_io`),
+reports (:mod:`.report`) and plots (:mod:`.plots`). The benchmark runner that writes the results is
+:mod:`sim_replay.benchmarking`; the dataset readers are :mod:`sim_replay.datasets`.
+"""
 from sim_replay.evaluation.ope import (CENTER_THRESHOLDS_PX, NORM_CENTER_THRESHOLDS, OVERLAP_THRESHOLDS,
                                        InvalidGTPolicy, Scores, average_scores, evaluate_sequence,
                                        failed_predictions)

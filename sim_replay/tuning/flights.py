@@ -1,10 +1,10 @@
 """Closed-loop trials: each configuration flies every scenario with every autopilot personality.
 
-A flight is :func:`sim_replay.closed_loop.fly` as ``sglafollow replay`` flies it: the mocked autopilot on its
+A flight is :func:`sim_replay.flights.closed_loop.fly` as ``sglafollow replay`` flies it: the mocked autopilot on its
 own free loopback UDP port (so parallel trials do not meet), the synthetic camera with the scenario's fixed
 seed, the app's follow loop, the flight record; its metrics come from the report package
 (:func:`sim_replay.report.compute_metrics`). The scenario sets the mission geometry (follow distance, height,
-field of view) on top of the trial's configuration (:func:`sim_replay.closed_loop.control_for_scenario`).
+field of view) on top of the trial's configuration (:func:`sim_replay.flights.closed_loop.control_for_scenario`).
 """
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from typing import Any, Mapping, Optional
 
 from app.flight_record import read_record
 from control.config import ControlConfig
-from sim_replay.closed_loop import FlightOptions, control_for_scenario, fly
+from sim_replay.flights.closed_loop import FlightOptions, control_for_scenario, fly
 from sim_replay.report.metrics import compute_metrics
 from sim_replay.report.series import flight_series
 from sim_replay.synthetic.scenario import Scenario
@@ -25,22 +25,11 @@ from sim_replay.tuning.metrics import CLOSED_LOOP_METRICS, FlightReport, Metric
 from sim_replay.tuning.objective import Objective
 from sim_replay.tuning.space import apply_values
 from sim_replay.tuning.trial import Checkpoints, FlightScore, Reporter, TrialOutcome, outcome, score_flight
+from sim_replay.worker_process import cached_tracker
 from tracker.interface import Tracker
 from tracker.spec import TrackerSpec
 
 PERSONALITIES = ("ardupilot", "px4")
-
-_TRACKERS: dict[TrackerSpec, Tracker] = {}
-
-
-def cached_tracker(spec: TrackerSpec) -> Tracker:
-    """One tracker per process and spec: a flight's target selection re-initialises it."""
-    from tracker.factory import build_tracker
-
-    if spec not in _TRACKERS:
-        _TRACKERS[spec] = build_tracker(spec)
-    return _TRACKERS[spec]
-
 
 def read_flight(record_path: Path, desired_distance_m: float) -> FlightReport:
     """Report metrics and series of a (possibly still growing) flight record."""

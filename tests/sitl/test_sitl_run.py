@@ -23,10 +23,10 @@ from pathlib import Path
 import pytest
 
 from app.demo_video import generate_demo_clip
-from app.mavlink._pymavlink import mav, mavutil
+from app.mavlink.dialect import mav, mavutil
 from app.mavlink.modes import AutopilotKind, custom_mode_for, px4_split_custom_mode
-from sim_replay.loopback import free_port
-from sim_replay.sitl_process import SitlProcess
+from sim_replay.flights.loopback import free_port
+from sim_replay.flights.sitl_process import SitlProcess
 
 pytestmark = [pytest.mark.slow, pytest.mark.sitl]
 

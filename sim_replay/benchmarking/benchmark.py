@@ -13,10 +13,10 @@
   MIL is not deterministic even run to run (its sampler is not seeded by ``cv2.setRNGSeed``), so its results
   vary slightly between any two runs.
 * On a Ray cluster with ``ray_address``: the same per-sequence function (:func:`compute_sequence`) runs as
-  Ray tasks (one CPU each, :mod:`sim_replay.ray_cluster`); tasks return their results and this process writes
+  Ray tasks (one CPU each, :mod:`sim_replay.benchmarking.ray_cluster`); tasks return their results and this process writes
   the files, so the output folder needs to exist only here.
 * Through the link with ``through_link``: each sequence also runs the follow loop and sends setpoints over
-  MAVLink to a mocked autopilot (:mod:`sim_replay.link_replay`); its flight record and controller statistics
+  MAVLink to a mocked autopilot (:mod:`sim_replay.flights.link_replay`); its flight record and controller statistics
   are written to ``<out>/link/<seq>_record.jsonl`` and ``<out>/link/<seq>.json`` (a sequence is complete only
   when both exist, together with its result files).
 * FPS: frames tracked (frames 1..N-1) divided by the tracker's time on them, per sequence and over all
@@ -37,10 +37,12 @@ from typing import Any, Callable, Iterable, Iterator, Optional
 
 import numpy as np
 
+from common.errors import UserError
 from sim_replay.datasets.errors import DatasetError
 from sim_replay.datasets.sequence import Dataset, Sequence
 from sim_replay.evaluation.results_io import is_complete, read_values, write_sequence_results
-from sim_replay.link_replay import ControlStats, LinkReplayConfig, track_through_link
+from sim_replay.flights.link_replay import ControlStats, LinkReplayConfig, track_through_link
+from sim_replay.worker_process import init_worker
 from tracker.errors import TrackerInputError
 from tracker.interface import Tracker
 from tracker.spec import TrackerSpec
@@ -268,13 +270,15 @@ def check_dataset_identity(out_dir: Path, identity: dict[str, Any]) -> None:
     path.write_text(json.dumps(identity) + "\n", encoding="utf-8")
 
 
-def init_worker() -> None:
-    """One torch thread and one OpenCV thread (each worker process / Ray task runs one sequence at a time)."""
-    import cv2
-    import torch
-
-    torch.set_num_threads(1)
-    cv2.setNumThreads(1)
+def ray_task(sequence: Sequence, config: BenchmarkConfig) -> tuple[str, Any]:
+    """Body of a Ray task (:func:`sim_replay.benchmarking.ray_cluster.run_on_ray`): ``("ok", SequenceOutput)``, or
+    ``("error", (message, sequence))`` for a user error (so it reaches the caller as a clean message rather than a
+    remote traceback)."""
+    init_worker()
+    try:
+        return "ok", compute_sequence(sequence, config)
+    except UserError as exc:
+        return "error", (str(exc), getattr(exc, "sequence", None))
 
 
 def _on_pool(sequences: list[Sequence], config: BenchmarkConfig) -> Iterator[SequenceOutput]:
@@ -319,9 +323,9 @@ def run_benchmark(dataset: Dataset, out_dir: Path, config: BenchmarkConfig,
     if not todo:
         outputs = ()
     elif config.ray_address is not None:
-        from sim_replay.ray_cluster import run_on_ray
+        from sim_replay.benchmarking.ray_cluster import run_on_ray
 
-        outputs = run_on_ray(config.ray_address, todo, config)
+        outputs = run_on_ray(config.ray_address, ray_task, todo, config)
     elif config.workers == 1:
         _tracker_for(config)  # fail early on a bad tracker name / checkpoint
         outputs = (compute_sequence(seq, config) for seq in todo)

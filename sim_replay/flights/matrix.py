@@ -1,7 +1,7 @@
 """The follow-quality matrix: every scenario x autopilot personality x seed flown closed loop, one table row per
 scenario and personality, one column per goal of :data:`sim_replay.report.verdict.MATRIX_GOALS`.
 
-Each flight is :func:`sim_replay.closed_loop.fly` exactly as ``sglafollow replay`` flies it (mocked autopilot on
+Each flight is :func:`sim_replay.flights.closed_loop.fly` exactly as ``sglafollow replay`` flies it (mocked autopilot on
 its own loopback port, synthetic camera with the flight's seed, the app's follow loop, a flight record) and is
 scored with the report metrics (:func:`sim_replay.report.compute_metrics`) against the report's goals. A row
 meets a goal when every seed meets it, except ``reacquired`` whose goal is a share of the seeds (the mean of the
@@ -75,11 +75,11 @@ class FlightOutcome:
 
 def fly_job(job: FlightJob) -> FlightOutcome:
     """Fly one matrix flight and measure it (runs in a worker process; failures come back as ``error``)."""
-    from sim_replay.closed_loop import FlightOptions, control_for_scenario, fly
+    from sim_replay.flights.closed_loop import FlightOptions, control_for_scenario, fly
     from sim_replay.report.metrics import compute_metrics, write_metrics_json
     from sim_replay.report.verdict import flight_verdict
     from sim_replay.synthetic.scenario import load_scenario
-    from sim_replay.tuning.flights import cached_tracker
+    from sim_replay.worker_process import cached_tracker
     from app.flight_record import read_record
 
     started = time.monotonic()
@@ -213,10 +213,10 @@ def fly_matrix(jobs: Sequence[FlightJob], out_dir: Path, workers: int, settings:
         for i, job in enumerate(jobs):
             finished(i, fly_job(job))
     else:
-        from sim_replay.tuning.study import init_trial_process
+        from sim_replay.worker_process import init_quiet_worker
 
         with cf.ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=mp.get_context("spawn"),
-                                    initializer=init_trial_process) as pool:
+                                    initializer=init_quiet_worker) as pool:
             futures = {pool.submit(fly_job, job): i for i, job in enumerate(jobs)}
             for future in cf.as_completed(futures):
                 finished(futures[future], future.result())
