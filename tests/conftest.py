@@ -4,6 +4,7 @@ clear reason when they are absent (a user's machine), never pass silently."""
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -11,6 +12,11 @@ import numpy as np
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+# pytest puts tests/ on sys.path (this conftest's folder). Its subfolders tests/app, tests/control, ... would then
+# import as namespace packages named like the project's packages wherever those come from an editable install's
+# import hook (which Python consults after sys.path): the checkout goes first, so `import control` is the project.
+if str(REPO_ROOT) not in sys.path[:1]:
+    sys.path.insert(0, str(REPO_ROOT))
 _CACHE_DIR: tempfile.TemporaryDirectory | None = None
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import importlib
 import inspect
-import pkgutil
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -31,11 +31,13 @@ RUNTIME_ERRORS = {
 
 def _project_error_classes() -> dict[str, type]:
     found: dict[str, type] = {}
+    root = Path(__file__).resolve().parents[2]
     for pkg in PACKAGES:
-        package = importlib.import_module(pkg)
-        modules = [package] + [importlib.import_module(i.name)
-                               for i in pkgutil.walk_packages(package.__path__, pkg + ".")]
-        for module in modules:
+        # every module file of the package in the checkout (not the import system's view of the package, which
+        # could be a namespace package made of same-named test folders)
+        names = sorted(".".join(f.relative_to(root).with_suffix("").parts).removesuffix(".__init__")
+                       for f in (root / pkg).rglob("*.py"))
+        for module in (importlib.import_module(n) for n in names):
             for obj in vars(module).values():
                 if (inspect.isclass(obj) and issubclass(obj, BaseException)
                         and obj.__module__.split(".")[0] in PACKAGES):

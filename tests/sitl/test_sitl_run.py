@@ -221,6 +221,27 @@ def reengage(gcs: GroundStation, relay: Relay, x: float, what: str) -> None:
     gcs.wait(lambda: relay.setpoints_since(t) > 10, 20, what)
 
 
+def select_clip_target(gcs: GroundStation, clip, log: Path) -> None:
+    """The ground station's TRACK_RECTANGLE around the clip's target (normalised; the app's video runs from its
+    start and the clip's box drifts slowly, hence the margin): the app ACKs ACCEPTED."""
+    x, y, w, h = clip.init_box
+    W, H = 640.0, 360.0
+    result = gcs.command(mav.MAV_CMD_CAMERA_TRACK_RECTANGLE, (x - 20) / W, (y - 20) / H, (x + w + 20) / W,
+                         (y + h + 20) / H, component=mav.MAV_COMP_ID_CAMERA, timeout_s=6.0)
+    assert result == mav.MAV_RESULT_ACCEPTED, (result, log.read_text()[-2000:])
+
+
+def stop_app(app: subprocess.Popen, relay: Relay, log: Path) -> None:
+    """SIGTERM the app (it brakes and closes its record), close the relay, show the app's log tail."""
+    app.terminate()
+    try:
+        app.wait(15)
+    except subprocess.TimeoutExpired:
+        app.kill()
+    relay.close()
+    print(log.read_text()[-3000:])
+
+
 def _start_run(url: str, video: Path, record: Path, log: Path, target_system: int = 1) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "app.cli", "run", "--connect", url, "--source", str(video), "--record", str(record),
            "--tracker", "mil", "--target-system", str(target_system)]
@@ -249,12 +270,7 @@ def test_run_against_ardupilot_sitl_with_a_ground_station(ardupilot_sitl: SitlPr
         assert relay.setpoints_since(0.0) == 0, "the app commanded before a target was selected"
 
         # The ground station selects the target; the autopilot routes the command to the app's camera component.
-        x, y, w, h = clip.init_box
-        W, H = 640.0, 360.0
-        # the app's video runs from its start: select on what it shows now (the clip's box drifts slowly)
-        result = gcs.command(mav.MAV_CMD_CAMERA_TRACK_RECTANGLE, (x - 20) / W, (y - 20) / H, (x + w + 20) / W,
-                             (y + h + 20) / H, component=mav.MAV_COMP_ID_CAMERA, timeout_s=6.0)
-        assert result == mav.MAV_RESULT_ACCEPTED, (result, log.read_text()[-2000:])
+        select_clip_target(gcs, clip, log)
         t_select = time.monotonic()
         gcs.wait(lambda: relay.setpoints_since(t_select) > 10, 20, "the app's setpoints after the selection")
 
@@ -295,14 +311,8 @@ def test_run_against_ardupilot_sitl_with_a_ground_station(ardupilot_sitl: SitlPr
         print(f"ArduPilot stopped turning {stopped_after:.1f} s after the link cut (last yaw-rate setpoint "
               f"{commanded:.2f} rad/s); app texts: {gcs.texts[-8:]}")
     finally:
-        app.terminate()
-        try:
-            app.wait(15)
-        except subprocess.TimeoutExpired:
-            app.kill()
-        relay.close()
-        print(log.read_text()[-3000:])
-    assert app.returncode in (0, -15, 130), app.returncode
+        stop_app(app, relay, log)
+    assert app.returncode in (0, -15, 130), app.returncode  # a clean exit on SIGTERM
 
 
 def _px4_mode(name: str) -> tuple[float, float, float]:
@@ -338,11 +348,7 @@ def test_run_against_px4_sitl_with_a_ground_station(px4_sitl: SitlProcess, tmp_p
                  "the take-off and HOLD")
         assert relay.moving_setpoints_since(0.0) == 0, "the app commanded before a target was selected"
 
-        x, y, w, h = clip.init_box
-        W, H = 640.0, 360.0
-        result = gcs.command(mav.MAV_CMD_CAMERA_TRACK_RECTANGLE, (x - 20) / W, (y - 20) / H, (x + w + 20) / W,
-                             (y + h + 20) / H, component=mav.MAV_COMP_ID_CAMERA, timeout_s=6.0)
-        assert result == mav.MAV_RESULT_ACCEPTED, (result, log.read_text()[-2000:])
+        select_clip_target(gcs, clip, log)
         gcs.poll(1.5)  # the app streams offers now, so PX4 accepts OFFBOARD
         assert relay.setpoints_since(time.monotonic() - 1.0) > 5, "no offboard offers while tracking"
         assert relay.moving_setpoints_since(0.0) == 0, "offers must be zero setpoints"
@@ -377,11 +383,5 @@ def test_run_against_px4_sitl_with_a_ground_station(px4_sitl: SitlProcess, tmp_p
         assert relay.moving_setpoints_since(t_restore) == 0, "the app commanded again on its own after the cut"
         print(f"PX4 entered RTL {failsafe_after:.1f} s after the link cut; app texts: {gcs.texts[-6:]}")
     finally:
-        app.terminate()
-        try:
-            app.wait(15)
-        except subprocess.TimeoutExpired:
-            app.kill()
-        relay.close()
-        print(log.read_text()[-3000:])
-    assert app.returncode in (0, -15, 130), app.returncode
+        stop_app(app, relay, log)
+    assert app.returncode in (0, -15, 130), app.returncode  # a clean exit on SIGTERM
