@@ -114,7 +114,8 @@ class Follower:
         self._intrinsics_cache: tuple[tuple[int, int], CameraIntrinsics] | None = None
         self._pending: list[Transition] = []
 
-        #: The fixed-camera framing guard's bound of the last step (None: not active or not constraining).
+        #: The fixed-camera framing guard's bound of the last step (None: no fixed camera, guard off, or a box
+        #: taller than the allowed window).
         self.last_framing: FramingBound | None = None
         self._framing_prev_vx: float | None = None  # the guard's previous output (m/s); None after engaging
         #: Framing by height (fixed camera, ``framing.max_height_offset_m``): the follow height's offset.
@@ -362,16 +363,16 @@ class Follower:
             # bumpless engagement: the follow distance moves from the engagement distance to the desired one
             desired = self._engage_distance_m + weight * (f.desired_distance_m - self._engage_distance_m)
         yaw_rate = self.yaw.update(geometry.bearing_body_rad, dt, scale, ff_yaw)
+        # While blending, the gimbal's and the distance loop's own limits ramp with the weight (as the soft start's
+        # did), so the distance integrator does not wind up on an output the blend holds back.
+        blend_scale = scale * (weight if self.engage_blend.enabled else 1.0)
         if self.fixed_camera:
             gimbal = GimbalOutput(0.0, 0.0, telemetry.gimbal_pitch_rad, telemetry.gimbal_yaw_rad)
         else:
             azimuth, elevation = self._gimbal_angles(geometry, telemetry, dt)
             gimbal = self.gimbal.update(azimuth, elevation, telemetry.gimbal_pitch_rad, telemetry.gimbal_yaw_rad, dt,
-                                        scale * (weight if self.engage_blend.enabled else 1.0))
-        # While blending, the distance loop's own limit ramps with the weight (as the soft start's did), so its
-        # integrator does not wind up on an output the blend holds back.
-        vx, vy = self.speed.update(geometry, dt, scale * (weight if self.engage_blend.enabled else 1.0), ff_speed,
-                                   desired)
+                                        blend_scale)
+        vx, vy = self.speed.update(geometry, dt, blend_scale, ff_speed, desired)
         framing = self.fixed_camera and self.config.framing.enabled
         # the tilt budget of the target's box now (fixed camera), for the forward speed and the height offset
         self.last_framing = (framing_bound(self.config.framing, box, cam, telemetry.pitch_rad,

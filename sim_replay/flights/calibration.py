@@ -28,7 +28,7 @@ from typing import Callable, Optional
 from app.mavlink.errors import CommandRejected, LinkError
 from app.mavlink.link import AutopilotLink
 from app.mavlink.modes import AutopilotKind
-from sim_replay.flights.simulation_commands import SimulationCommands
+from sim_replay.flights.simulation_commands import SimulationCommands, retry_refused
 
 GRAVITY_M_S2 = 9.80665
 #: Sample period of the measured responses (s).
@@ -207,7 +207,7 @@ def measure(link: AutopilotLink, plan: CalibrationPlan = CalibrationPlan(),
     m = Measurement(autopilot=kind.value if kind is not None else "unknown")
     sim = SimulationCommands(link)
     if kind is AutopilotKind.ARDUPILOT:
-        _retry(lambda: sim.set_mode("GUIDED"), 90.0)
+        retry_refused(lambda: sim.set_mode("GUIDED"), 90.0, "GUIDED mode (ArduPilot needs a position estimate)")
     log("refusal: take-off while disarmed")
     try:
         sim.takeoff(plan.height_m)
@@ -228,11 +228,7 @@ def measure(link: AutopilotLink, plan: CalibrationPlan = CalibrationPlan(),
         time.sleep(SAMPLE_S)
     m.takeoff_overshoot_m = max(0.0, peak - plan.height_m)
     if kind is AutopilotKind.PX4:
-        end = time.monotonic() + 1.5
-        while time.monotonic() < end:
-            link.offer_offboard()
-            time.sleep(0.05)
-        sim.set_mode("OFFBOARD")
+        sim.enter_offboard()
     sim.wait_until(lambda t: link.can_command.ok, 20.0)
 
     log("forward velocity step")
@@ -291,14 +287,3 @@ def measure(link: AutopilotLink, plan: CalibrationPlan = CalibrationPlan(),
     m.loss_mode = link.telemetry.mode
     return m
 
-
-def _retry(action: Callable[[], object], timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    while True:
-        try:
-            action()
-            return
-        except CommandRejected:
-            if time.monotonic() > deadline:
-                raise
-            time.sleep(1.0)

@@ -39,7 +39,7 @@ from app.mavlink.modes import AutopilotKind
 from common.errors import UserError
 from control.config import CameraConfig, ControlConfig
 from sim_replay.flights.loopback import loopback_vehicle
-from sim_replay.flights.simulation_commands import SimulationCommands
+from sim_replay.flights.simulation_commands import SimulationCommands, retry_refused
 from sim_replay.mock_autopilot import MockAutopilot, MockConfig
 from sim_replay.mock_autopilot.config import GimbalModelConfig
 from sim_replay.synthetic.camera import CameraPose, SyntheticCamera
@@ -227,7 +227,7 @@ def take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scena
     height = scenario.vehicle.height_m
     kind = link.autopilot
     if kind is AutopilotKind.ARDUPILOT:
-        _retry(lambda: sim.set_mode("GUIDED"), 90.0, "GUIDED mode (ArduPilot needs a position estimate)")
+        retry_refused(lambda: sim.set_mode("GUIDED"), 90.0, "GUIDED mode (ArduPilot needs a position estimate)")
     sim.arm(retry_for_s=90.0)
     sim.takeoff(height)
     pace = mock.cfg.speedup if mock is not None else 1.0
@@ -244,30 +244,11 @@ def take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scena
                 t += 0.1
                 advance_mock(mock, t)
                 link.offer_offboard()
-        else:
-            end = time.monotonic() + 1.5
-            while time.monotonic() < end:
-                link.offer_offboard()
-                time.sleep(0.05)
-        sim.set_mode("OFFBOARD")
-        if mock is not None:
+            sim.set_mode("OFFBOARD")
             mock.run_until(None)
+        else:
+            sim.enter_offboard()
     wait_for(lambda: link.can_command.ok, 20.0, f"the follow mode to be active (mode {link.telemetry.mode})")
-
-
-def _retry(action: Callable[[], Any], timeout_s: float, what: str) -> None:
-    """Run ``action`` until it stops raising :class:`CommandRejected` (every second, for ``timeout_s``)."""
-    from app.mavlink.errors import CommandRejected
-
-    deadline = time.monotonic() + timeout_s
-    while True:
-        try:
-            action()
-            return
-        except CommandRejected as exc:
-            if time.monotonic() >= deadline:
-                raise LinkError(f"simulation setup: {what} refused for {timeout_s:.0f} s: {exc}") from None
-            time.sleep(1.0)
 
 
 def _pose_from_mock(mock: MockAutopilot, placement: _Placement, camera: CameraConfig) -> tuple[CameraPose, float]:

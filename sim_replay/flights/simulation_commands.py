@@ -88,6 +88,15 @@ class SimulationCommands:
                                 "cannot be computed; is the vehicle's position estimate ready?")
             self._link.request_message("HOME_POSITION", timeout_s=min(2.0, left))
 
+    def enter_offboard(self, stream_s: float = 1.5) -> CommandAck:
+        """PX4: stream zero setpoints for ``stream_s`` real seconds (PX4 accepts OFFBOARD only after setpoints have
+        streamed at > 2 Hz for about 1 s), then switch to OFFBOARD."""
+        end = time.monotonic() + stream_s
+        while time.monotonic() < end:
+            self._link.offer_offboard()
+            time.sleep(0.05)
+        return self.set_mode("OFFBOARD")
+
     def wait_until(self, predicate: Callable[[Telemetry], bool], timeout_s: float) -> Telemetry:
         """Poll telemetry until ``predicate`` holds; raises :class:`LinkError` after ``timeout_s``."""
         deadline = time.monotonic() + timeout_s
@@ -97,3 +106,17 @@ class SimulationCommands:
                 return t
             time.sleep(0.02)
         raise LinkError(f"condition not reached within {timeout_s} s (mode {self._link.telemetry.mode})")
+
+
+def retry_refused(action: Callable[[], object], timeout_s: float, what: str) -> None:
+    """Run ``action`` until it stops raising :class:`CommandRejected` (every second, for ``timeout_s``); then a
+    :class:`LinkError` naming ``what``."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            action()
+            return
+        except CommandRejected as exc:
+            if time.monotonic() >= deadline:
+                raise LinkError(f"simulation setup: {what} refused for {timeout_s:.0f} s: {exc}") from None
+            time.sleep(1.0)

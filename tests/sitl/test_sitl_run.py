@@ -36,22 +36,48 @@ LOITER = custom_mode_for(AutopilotKind.ARDUPILOT, "LOITER")
 
 
 class Relay:
-    """A TCP relay app <-> autopilot on 127.0.0.1 that can be cut (bytes dropped both ways) and that decodes
-    the app's stream, recording (time, message type) of everything the app sends."""
+    """A relay app <-> autopilot on 127.0.0.1 that can be cut (bytes dropped both ways) and that decodes the app's
+    stream, recording (time, message type) of everything the app sends."""
 
-    def __init__(self, upstream_port: int) -> None:
-        self.upstream_port = upstream_port
-        self.server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        self.server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.server.bind(("127.0.0.1", 0))
-        self.server.listen(1)
-        self.port = self.server.getsockname()[1]
+    def __init__(self) -> None:
         self.cut = False
         self.sent: list[tuple[float, str]] = []
         self.last_setpoint = None  # the last SET_POSITION_TARGET_LOCAL_NED the app sent
         self._parser = mav.MAVLink(None)
         self._parser.robust_parsing = True
         self._stop = False
+
+    def _record(self, data: bytes) -> None:
+        """Decode bytes the app sent (the relay passes them on unless cut)."""
+        for msg in self._parser.parse_buffer(data) or []:
+            self.sent.append((time.monotonic(), msg.get_type()))
+            if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and not self.cut:
+                self.last_setpoint = msg
+                if any(abs(v) > 1e-6 for v in (msg.vx, msg.vy, msg.vz, msg.yaw_rate)):
+                    self.sent.append((time.monotonic(), "MOVING_SETPOINT"))
+
+    def setpoints_since(self, t: float) -> int:
+        return sum(1 for ts, kind in self.sent if ts >= t and kind == "SET_POSITION_TARGET_LOCAL_NED")
+
+    def moving_setpoints_since(self, t: float) -> int:
+        """Setpoints with any non-zero component (PX4: the app also streams zero 'offers' outside OFFBOARD)."""
+        return sum(1 for ts, kind in self.sent if ts >= t and kind == "MOVING_SETPOINT")
+
+    def close(self) -> None:
+        self._stop = True
+
+
+class TcpRelay(Relay):
+    """The relay for a TCP serial port of ArduPilot SITL: the app connects to :attr:`port`."""
+
+    def __init__(self, upstream_port: int) -> None:
+        super().__init__()
+        self.upstream_port = upstream_port
+        self.server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self.server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.server.bind(("127.0.0.1", 0))
+        self.server.listen(1)
+        self.port = self.server.getsockname()[1]
         threading.Thread(target=self._serve, daemon=True).start()
 
     def _serve(self) -> None:
@@ -69,10 +95,7 @@ class Relay:
             if not data:
                 return
             if from_app:
-                for msg in self._parser.parse_buffer(data) or []:
-                    self.sent.append((time.monotonic(), msg.get_type()))
-                    if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and not self.cut:
-                        self.last_setpoint = msg
+                self._record(data)
             if self.cut:
                 continue
             try:
@@ -80,25 +103,17 @@ class Relay:
             except OSError:
                 return
 
-    def setpoints_since(self, t: float) -> int:
-        return sum(1 for ts, kind in self.sent if ts >= t and kind == "SET_POSITION_TARGET_LOCAL_NED")
-
     def close(self) -> None:
-        self._stop = True
+        super().close()
         self.server.close()
 
 
 class UdpRelay(Relay):
-    """The same for PX4's UDP onboard link: PX4 sends from ``px4_port`` to ``listen_port`` (the relay), the relay
+    """The relay for PX4's UDP onboard link: PX4 sends from ``px4_port`` to ``listen_port`` (the relay), the relay
     passes it on to the app listening on ``app_port`` and the app's answers back to PX4."""
 
     def __init__(self, listen_port: int, px4_port: int, app_port: int) -> None:
-        self.cut = False
-        self.sent = []
-        self.last_setpoint = None
-        self._parser = mav.MAVLink(None)
-        self._parser.robust_parsing = True
-        self._stop = False
+        super().__init__()
         self.px4 = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.px4.bind(("127.0.0.1", listen_port))
         self.app = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -118,21 +133,12 @@ class UdpRelay(Relay):
             except OSError:
                 return
             if from_app:
-                for msg in self._parser.parse_buffer(data) or []:
-                    self.sent.append((time.monotonic(), msg.get_type()))
-                    if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and not self.cut:
-                        self.last_setpoint = msg
-                        if any(abs(v) > 1e-6 for v in (msg.vx, msg.vy, msg.vz, msg.yaw_rate)):
-                            self.sent.append((time.monotonic(), "MOVING_SETPOINT"))
+                self._record(data)
             if not self.cut:
                 dst.sendto(data, addr)
 
-    def moving_setpoints_since(self, t: float) -> int:
-        """Setpoints with any non-zero component (PX4: the app also streams zero 'offers' outside OFFBOARD)."""
-        return sum(1 for ts, kind in self.sent if ts >= t and kind == "MOVING_SETPOINT")
-
     def close(self) -> None:
-        self._stop = True
+        super().close()
         self.px4.close()
         self.app.close()
 
@@ -253,7 +259,7 @@ def test_run_against_ardupilot_sitl_with_a_ground_station(ardupilot_sitl: SitlPr
     clip = generate_demo_clip(tmp_path / "clip.mp4", num_frames=3000, fps=30.0)  # 100 s of video
     serial0 = int(ardupilot_sitl.url.rsplit(":", 1)[1])
     gcs = GroundStation(ardupilot_sitl.url)
-    relay = Relay(serial0 + 2)  # SERIAL1 of the SITL: the companion computer's port
+    relay = TcpRelay(serial0 + 2)  # SERIAL1 of the SITL: the companion computer's port
     log = tmp_path / "run.log"
     app = _start_run(f"tcp:127.0.0.1:{relay.port}", clip.video_path, tmp_path / "record.jsonl", log)
     try:
