@@ -265,9 +265,14 @@ def _moving_patch_video(path, n=30):
 
 
 def test_teacher_pseudo_labels_follow_real_motion_and_are_cached(tmp_path):
+    import cv2
+
     from sim_replay.training.data import teacher_sources, teacher_videos
     from tracker.classical import OpenCVTracker
 
+    # MIL samples with OpenCV's global random generator: seed it, so the labels do not depend on what ran before
+    # in the session (a fresh-clone run that also flew the SITL tests drew a MIL track that lagged the patch)
+    cv2.setRNGSeed(7)
     clips = tmp_path / "clips"
     clips.mkdir()
     truth = _moving_patch_video(clips / "a.avi")
