@@ -6,7 +6,9 @@ with the true elapsed time, whatever the frame rate); measurement ``[cx, cy, w, 
 noise std of ``measurement_std_px / score``; a Mahalanobis gate rejects implausible jumps (a rejected
 measurement is a miss). Without accepted measurements the filter coasts: it only predicts, and
 reports the coast time (s) and its growing position std (px). Optionally the camera's own rotation
-between frames (rad/s x dt) shifts the predicted centre through the intrinsics.
+between frames (rad/s x dt) shifts the predicted centre through the intrinsics. From the second missed frame on
+the rates decay with ``coast_velocity_tau_s`` (an image motion seen last does not go on for ever): the coasting
+box moves at most about rate x tau further.
 
 The prediction is bounded once the image size is known (from the intrinsics passed to :meth:`predict`):
 the centre stays within the image plus ``prediction_margin_frac`` of its width/height on each side (the
@@ -139,7 +141,8 @@ class BoxKalmanFilter:
             raise ValueError(f"filter time must not go backwards: t_s={t_s} but the state is at {self._t_state_s}")
         if dt == 0.0:
             return
-        self._kf.predict(F=self._transition(dt), Q=self._process_noise(dt))
+        coasting = self._t_last_update_s is not None and self._t_state_s > self._t_last_update_s
+        self._kf.predict(F=self._transition(dt, self._coast_tau_s() if coasting else 0.0), Q=self._process_noise(dt))
         if self.config.rotation_compensation and intrinsics is not None:
             d_yaw, d_pitch = camera_yaw_rate_rad_s * dt, camera_pitch_rate_rad_s * dt
             if math.isfinite(d_yaw) and math.isfinite(d_pitch) and (d_yaw or d_pitch):
@@ -230,13 +233,25 @@ class BoxKalmanFilter:
         tracker's ``prior_box``. ``t_s`` before the state's time returns the current estimate."""
         self._require_started()
         dt = max(0.0, float(t_s) - self._t_state_s)
-        return self._box_from_state(self._bounded((self._transition(dt) @ self._kf.x)[:, 0]))
+        coasting = self._t_state_s > self._t_last_update_s
+        return self._box_from_state(self._bounded((self._transition(dt, self._coast_tau_s() if coasting else 0.0)
+                                                   @ self._kf.x)[:, 0]))
 
     # ------------------------------------------------------------------ model
+    def _coast_tau_s(self) -> float:
+        return self.config.coast_velocity_tau_s
+
     @staticmethod
-    def _transition(dt: float) -> np.ndarray:
+    def _transition(dt: float, tau_s: float = 0.0) -> np.ndarray:
+        """Constant velocity over ``dt`` (s); with ``tau_s`` > 0 the rates decay as ``exp(-dt / tau_s)`` and the
+        position moves by their integral ``tau_s (1 - exp(-dt / tau_s))`` (coasting)."""
         f = np.eye(8)
-        f[:4, 4:] = np.eye(4) * dt
+        if tau_s > 0.0:
+            decay = math.exp(-dt / tau_s)
+            f[:4, 4:] = np.eye(4) * tau_s * (1.0 - decay)
+            f[4:, 4:] = np.eye(4) * decay
+        else:
+            f[:4, 4:] = np.eye(4) * dt
         return f
 
     def _process_noise(self, dt: float) -> np.ndarray:

@@ -59,6 +59,12 @@ class FilterConfig:
         "its width/height on each side (its rate is zeroed at the bound), the box size within twice the image.",
         ge=0.0, le=5.0,
     )
+    coast_velocity_tau_s: float = param(
+        0.5, "s", "While coasting (from the second missed frame on) the box's rates decay with this time constant "
+        "instead of being held (a target's image motion does not last: a car crossing the view while turning has "
+        "finished its turn; a held rate makes the yaw and gimbal loops chase a box that is no longer there); "
+        "0 = constant-velocity prediction.", ge=0.0, le=60.0,
+    )
 
 
 @dataclass
@@ -170,11 +176,11 @@ class YawConfig(_AngularLoopRadians):
     deadband_deg: float = param(0.5, "deg", "Bearing errors smaller than this are treated as zero.", ge=0.0, le=20.0)
     max_accel_deg_s2: float = param(360.0, "deg/s^2", "Slew limit of the yaw-rate command.", gt=0.0, le=3600.0)
     max_jerk_deg_s3: float = param(
-        0.0, "deg/s^3", "Jerk limit of the yaw-rate command: its rate of change (bounded by max_accel_deg_s2) "
+        1800.0, "deg/s^3", "Jerk limit of the yaw-rate command: its rate of change (bounded by max_accel_deg_s2) "
         "changes by at most this per second (0 = off: slew limit only).", ge=0.0, le=36000.0,
     )
     target_motion_feedforward: float = param(
-        0.0, "-", "Share of the line-of-sight rate caused by the target's estimated ground motion (relative to "
+        0.8, "-", "Share of the line-of-sight rate caused by the target's estimated ground motion (relative to "
         "the vehicle) added to the yaw-rate command (0 = off, 1 = full); with follow.distance_source = ground_plane only.",
         ge=0.0, le=2.0,
     )
@@ -243,17 +249,34 @@ class FollowConfig:
     deadband_m: float = param(0.3, "m", "Distance/offset errors smaller than this are treated as zero.", ge=0.0, le=10.0)
     max_accel_m_s2: float = param(2.1, "m/s^2", "Slew limit of the forward/lateral speed command.", gt=0.0, le=20.0)
     max_jerk_m_s3: float = param(
-        0.0, "m/s^3", "Jerk limit of the forward/lateral speed command: its acceleration (bounded by "
+        3.0, "m/s^3", "Jerk limit of the forward/lateral speed command: its acceleration (bounded by "
         "max_accel_m_s2) changes by at most this per second (0 = off: slew limit only).", ge=0.0, le=500.0,
     )
     target_velocity_feedforward: float = param(
-        0.0, "-", "Share of the target's estimated ground velocity (along the vehicle's forward and, with "
+        0.8, "-", "Share of the target's estimated ground velocity (along the vehicle's forward and, with "
         "lateral_enabled, right axis) added to the speed command (0 = off, 1 = full); ground_plane only (box_size "
         "gives no metric ground offset).", ge=0.0, le=2.0,
+    )
+    target_accel_lead_s: float = param(
+        0.0, "s", "Target-acceleration feed-forward: the target's estimated ground acceleration times this lead "
+        "time is added to the speed command (with the velocity feed-forward's share), so an autopilot whose "
+        "velocity lags its command by about this long keeps up with a braking or accelerating target (0 = off).",
+        ge=0.0, le=5.0,
     )
     target_velocity_tau_s: float = param(
         0.5, "s", "Time constant of the low-pass on the estimated target and vehicle ground velocities used by "
         "the feed-forward terms.", gt=0.0, le=10.0,
+    )
+    approach_limit: bool = param(
+        True, "-", "Bound the speed towards (and away from) the follow distance by a braking curve, relative to "
+        "the target's estimated ground speed (ground_plane only): the relative speed is at most "
+        "max_accel x (sqrt(T^2 + 2 |error| / max_accel) - T) with T = braking_lag_s + max_accel / (2 max_jerk) "
+        "(the jerk limiter's share only with max_jerk_m_s3 > 0), so the vehicle can stop at the follow distance "
+        "without overshoot (as ArduPilot's square-root controller).",
+    )
+    braking_lag_s: float = param(
+        0.8, "s", "approach_limit: the vehicle's velocity response lag the braking curve allows for (a command "
+        "change shows in the flown speed after about this long).", ge=0.0, le=10.0,
     )
     ground_point_offset_m: float = param(
         0.0, "m", "ground_plane: the distance is measured to a point this far beyond the target's nearest ground "
@@ -340,7 +363,7 @@ class StateMachineConfig:
         le=60.0,
     )
     engage_blend_s: float = param(
-        0.0, "s", "Direction-correct engagement: over this time after follow engages the horizontal, vertical and "
+        2.0, "s", "Direction-correct engagement: over this time after follow engages the horizontal, vertical and "
         "yaw commands blend linearly from the vehicle's own motion (from its telemetry) into the controllers' "
         "(instead of starting from zero); 0 = off.", ge=0.0, le=60.0,
     )

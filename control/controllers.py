@@ -193,17 +193,26 @@ class SpeedController:
 
     def update(self, geometry: TargetGeometry, dt_s: float, scale: float = 1.0,
                feedforward_m_s: tuple[float, float] = (0.0, 0.0),
-               desired_distance_m: float | None = None) -> tuple[float, float]:
+               desired_distance_m: float | None = None,
+               target_forward_m_s: float | None = None, speed_ratio: float = 1.0) -> tuple[float, float]:
         """``(vx_body_m_s, vy_body_m_s)``; ``(0, 0)`` when the distance is unknown. ``feedforward_m_s``
         ``(forward, right)`` (m/s) is added to the PID outputs (the right part only with lateral_enabled);
-        ``desired_distance_m`` overrides the follow distance for this step (the soft engagement's ramp)."""
+        ``desired_distance_m`` overrides the follow distance for this step (the soft engagement's ramp);
+        ``target_forward_m_s`` is the target's estimated ground speed along the vehicle's forward axis (m/s), the
+        reference of ``follow.approach_limit`` (None: no bound this step); ``speed_ratio`` is the autopilot's
+        flown / commanded speed (:class:`control.motion_estimates.SpeedRatio`): the bound is on the flown speed."""
         if geometry.distance_m is None or geometry.right_m is None:
             self.reset()
             return 0.0, 0.0
         desired = self.config.follow.desired_distance_m if desired_distance_m is None else desired_distance_m
         limit = self.forward_pid.output_limit * scale
-        vx = -self.forward_pid.update(desired, geometry.distance_m, dt_s, limit)
-        vx *= max(0.0, math.cos(geometry.bearing_body_rad))
+        cos_bearing = max(0.0, math.cos(geometry.bearing_body_rad))
+        bound = None
+        if target_forward_m_s is not None and self.config.follow.approach_limit and cos_bearing > 0.1:
+            bound = self._approach_range(geometry.distance_m - desired, target_forward_m_s, feedforward_m_s[0],
+                                         cos_bearing, speed_ratio)
+        vx = -self.forward_pid.update(desired, geometry.distance_m, dt_s, limit, bound)
+        vx *= cos_bearing
         vx += feedforward_m_s[0]
         vy = 0.0
         if self.config.follow.lateral_enabled:
@@ -212,6 +221,28 @@ class SpeedController:
         if speed > limit:  # the norm, not each component, is bounded by follow.max_speed_m_s
             vx, vy = vx * limit / speed, vy * limit / speed
         return vx, vy
+
+
+    def approach_speed_m_s(self, error_m: float) -> float:
+        """``follow.approach_limit``'s braking curve: the largest speed (m/s) relative to the target from which the
+        vehicle still stops within ``|error_m|`` (m, less the deadband) with the acceleration limit, the jerk
+        limiter's ramp and ``braking_lag_s`` of response lag."""
+        f = self.config.follow
+        a = f.max_accel_m_s2
+        lag = f.braking_lag_s + (a / (2.0 * f.max_jerk_m_s3) if f.max_jerk_m_s3 > 0.0 else 0.0)
+        room = max(0.0, abs(error_m) - f.deadband_m)
+        return a * (math.sqrt(lag * lag + 2.0 * room / a) - lag)
+
+    def _approach_range(self, error_m: float, target_forward_m_s: float, feedforward_m_s: float,
+                        cos_bearing: float, speed_ratio: float) -> tuple[float, float]:
+        """The forward PID's output range (its output is minus the speed) that keeps the flown speed relative to
+        the target on the braking curve: too far (``error_m`` > 0) -> ``vx <= (target + curve) / ratio``; too
+        close -> ``vx >= (target - curve) / ratio``."""
+        curve = self.approach_speed_m_s(error_m)
+        ratio = speed_ratio if speed_ratio > 0.0 and math.isfinite(speed_ratio) else 1.0
+        if error_m > 0.0:
+            return -((target_forward_m_s + curve) / ratio - feedforward_m_s) / cos_bearing, math.inf
+        return -math.inf, (feedforward_m_s - (target_forward_m_s - curve) / ratio) / cos_bearing
 
 
 class HeightController:

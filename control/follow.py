@@ -34,7 +34,7 @@ from control.controllers import (
 )
 from control.framing import FramingBound, FramingHeight, framing_bound
 from control.limits import SafetyLimits
-from control.motion_estimates import TargetMotion, TargetMotionEstimate, VehicleMotion
+from control.motion_estimates import SpeedRatio, TargetMotion, TargetMotionEstimate, VehicleMotion
 from control.search import YawSearch
 from control.setpoint_shaping import JerkLimiter, LineOfSightFilter
 from control.soft_start import EngageBlend, SoftStart
@@ -96,6 +96,9 @@ class Follower:
         self.engage_blend = EngageBlend(cfg.state_machine.engage_blend_s)
         self.vehicle_motion = VehicleMotion()
         self.target_motion = TargetMotion(cfg.follow.target_velocity_tau_s)
+        #: The autopilot's flown / commanded forward speed (the approach limit's bound is on the flown speed).
+        self.speed_ratio = SpeedRatio()
+        self._last_forward_command_m_s = 0.0
         f, y = cfg.follow, cfg.yaw
         #: Jerk limiters of (vx, vy) and of the yaw rate; None when the jerk limit is 0 (off).
         self.speed_shapers = ((JerkLimiter(f.max_accel_m_s2, f.max_jerk_m_s3), JerkLimiter(f.max_accel_m_s2, f.max_jerk_m_s3))
@@ -235,6 +238,7 @@ class Follower:
         else:
             scale = self.soft_start.scale(t_s)
         command, notes = self.limits.apply(command, telemetry, scale if command.valid else 1.0)
+        self._last_forward_command_m_s = command.vx_body_m_s if command.mode is CommandMode.FOLLOW else 0.0
         if gap:
             notes.append(f"step gap {dt:.2f} s > {self.config.state_machine.max_step_gap_s:g} s: soft restart")
         fence = self.limits.geofence_breach(telemetry)
@@ -351,9 +355,14 @@ class Follower:
         ff_speed, ff_yaw = (0.0, 0.0), 0.0
         # Feed-forward needs a metric ground offset: only the ground_plane estimate gives one (box_size's offset
         # scales with the slant range, whose rate is not the target's ground speed).
+        # The autopilot's flown / commanded speed: the feed-forward and the approach limit ask for flown speeds.
+        ratio = self.speed_ratio.update(t_s, self._last_forward_command_m_s,
+                                        self.vehicle_motion.body_velocity_m_s(telemetry.yaw_rad)[0])
         if motion is not None and f.distance_source == "ground_plane":
-            k = f.target_velocity_feedforward * scale
-            ff_speed = (k * motion.velocity_body_m_s[0], k * motion.velocity_body_m_s[1])
+            k = f.target_velocity_feedforward * scale / ratio
+            lead = f.target_accel_lead_s
+            ff_speed = (k * (motion.velocity_body_m_s[0] + lead * motion.accel_body_m_s2[0]),
+                        k * (motion.velocity_body_m_s[1] + lead * motion.accel_body_m_s2[1]))
             ff_yaw = self.config.yaw.target_motion_feedforward * scale * motion.line_of_sight_rate_rad_s
         weight = self.engage_blend.weight(t_s)
         desired = None
@@ -372,7 +381,9 @@ class Follower:
             azimuth, elevation = self._gimbal_angles(geometry, telemetry, dt)
             gimbal = self.gimbal.update(azimuth, elevation, telemetry.gimbal_pitch_rad, telemetry.gimbal_yaw_rad, dt,
                                         blend_scale)
-        vx, vy = self.speed.update(geometry, dt, blend_scale, ff_speed, desired)
+        target_forward = (motion.velocity_body_m_s[0]
+                          if motion is not None and f.distance_source == "ground_plane" else None)
+        vx, vy = self.speed.update(geometry, dt, blend_scale, ff_speed, desired, target_forward, ratio)
         framing = self.fixed_camera and self.config.framing.enabled
         # the tilt budget of the target's box now (fixed camera), for the forward speed and the height offset
         self.last_framing = (framing_bound(self.config.framing, box, cam, telemetry.pitch_rad,

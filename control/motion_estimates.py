@@ -83,6 +83,9 @@ class TargetMotionEstimate:
     velocity_ne_m_s: tuple[float, float]
     velocity_body_m_s: tuple[float, float]
     line_of_sight_rate_rad_s: float
+    #: The target's ground acceleration in yaw-aligned body axes ``(forward, right)``, m/s^2 (the low-passed
+    #: velocity's rate, low-passed again with the same time constant).
+    accel_body_m_s2: tuple[float, float] = (0.0, 0.0)
 
 
 class TargetMotion:
@@ -96,6 +99,7 @@ class TargetMotion:
         self._last: tuple[float, float, float, float, float] | None = None  # t, target n/e, offset n/e
         self._velocity_ne = (0.0, 0.0)
         self._relative_ne = (0.0, 0.0)
+        self._accel_ne = (0.0, 0.0)
 
     def update(self, t_s: float, forward_m: float | None, right_m: float | None,
                telemetry: VehicleTelemetry) -> TargetMotionEstimate | None:
@@ -116,12 +120,63 @@ class TargetMotion:
                 vn, ve = self._velocity_ne
                 self._velocity_ne = (_blend(vn, (tn - tn0) / dt, dt, self.tau_s),
                                      _blend(ve, (te - te0) / dt, dt, self.tau_s))
+                an, ae = self._accel_ne
+                self._accel_ne = (_blend(an, (self._velocity_ne[0] - vn) / dt, dt, self.tau_s),
+                                  _blend(ae, (self._velocity_ne[1] - ve) / dt, dt, self.tau_s))
                 rn, re = self._relative_ne
                 self._relative_ne = (_blend(rn, (off_n - on0) / dt, dt, self.tau_s),
                                      _blend(re, (off_e - oe0) / dt, dt, self.tau_s))
         self._last = (t_s, tn, te, off_n, off_e)
         vn, ve = self._velocity_ne
         rn, re = self._relative_ne
-        d2 = off_n * off_n + off_e * off_e
-        los_rate = (off_n * re - off_e * rn) / d2 if d2 > 1e-6 else 0.0
-        return TargetMotionEstimate((vn, ve), (vn * c + ve * s, -vn * s + ve * c), los_rate)
+        d = math.hypot(off_n, off_e)
+        los_rate = ((off_n / d) * re - (off_e / d) * rn) / d if d > 1e-3 else 0.0
+        if not math.isfinite(los_rate):
+            los_rate = 0.0
+        an, ae = self._accel_ne
+        return TargetMotionEstimate((vn, ve), (vn * c + ve * s, -vn * s + ve * c), los_rate,
+                                    (an * c + ae * s, -an * s + ae * c))
+
+
+#: :class:`SpeedRatio`: the command must exceed this (m/s) for a sample, and change by at most
+#: :data:`STEADY_ACCEL_M_S2` (m/s^2), like the flown speed.
+RATIO_MIN_SPEED_M_S = 2.0
+STEADY_ACCEL_M_S2 = 0.3
+#: :class:`SpeedRatio`: time constant (s) of its low-pass and the range its estimate is kept in.
+RATIO_TAU_S = 2.0
+RATIO_RANGE = (0.6, 1.2)
+
+
+class SpeedRatio:
+    """The autopilot's steady speed gain: flown forward speed / commanded forward speed (1.0 for an autopilot
+    that flies its command; PX4 SIH flies about 0.88 of it against drag, measured by `sglafollow calibrate-mock`).
+
+    Sampled only while both the command and the flown speed are steady (each changes by less than
+    :data:`STEADY_ACCEL_M_S2`) above :data:`RATIO_MIN_SPEED_M_S`, low-passed with :data:`RATIO_TAU_S` and kept
+    within :data:`RATIO_RANGE`. The approach limit uses it to turn a wanted flown speed into a command.
+    """
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        self.ratio = 1.0
+        self._last: tuple[float, float, float] | None = None  # t, command, flown
+
+    def update(self, t_s: float, commanded_m_s: float, flown_m_s: float) -> float:
+        """Take the forward command sent at the previous step and the forward speed flown now (m/s); returns
+        the ratio estimate."""
+        if not (math.isfinite(commanded_m_s) and math.isfinite(flown_m_s)):
+            return self.ratio
+        if self._last is not None:
+            t0, c0, f0 = self._last
+            dt = t_s - t0
+            if 0.0 < dt <= MAX_SAMPLE_GAP_S:
+                steady = (abs(commanded_m_s - c0) <= STEADY_ACCEL_M_S2 * dt
+                          and abs(flown_m_s - f0) <= STEADY_ACCEL_M_S2 * dt)
+                if steady and commanded_m_s > RATIO_MIN_SPEED_M_S and flown_m_s > 0.0:
+                    lo, hi = RATIO_RANGE
+                    sample = min(max(flown_m_s / commanded_m_s, lo), hi)
+                    self.ratio = _blend(self.ratio, sample, dt, RATIO_TAU_S)
+        self._last = (t_s, commanded_m_s, flown_m_s)
+        return self.ratio

@@ -64,8 +64,11 @@ class PidController:
         self._last_measurement: float | None = None
         self._derivative = 0.0
 
-    def update(self, setpoint: float, measurement: float, dt_s: float, output_limit: float | None = None) -> float:
-        """One step of ``dt_s`` seconds; returns the new output within ``+-min(output_limit, self.output_limit)``."""
+    def update(self, setpoint: float, measurement: float, dt_s: float, output_limit: float | None = None,
+               output_range: tuple[float, float] | None = None) -> float:
+        """One step of ``dt_s`` seconds; returns the new output within ``+-min(output_limit, self.output_limit)``
+        and, when given, within ``output_range`` ``(low, high)`` (a one-sided bound of this step, e.g. a braking
+        curve; the integrator does not grow while it holds the output)."""
         if not (math.isfinite(setpoint) and math.isfinite(measurement) and math.isfinite(dt_s)) or dt_s < 0.0:
             self.reset()
             return 0.0
@@ -88,6 +91,8 @@ class PidController:
         step = self.max_output_rate * dt_s
         out = clamp(clamp(unsaturated, -limit, limit), self.output - step, self.output + step)
         out = clamp(out, -limit, limit)
+        if output_range is not None:
+            out = clamp(out, min(output_range[0], output_range[1]), output_range[1])
         held = unsaturated - out
         if not (held != 0.0 and error != 0.0 and (held > 0.0) == (error > 0.0)):
             self.integral = integral

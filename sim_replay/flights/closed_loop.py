@@ -143,7 +143,9 @@ def advance_mock(mock: MockAutopilot, sim_time_s: float) -> None:
 
 def control_for_scenario(base: ControlConfig, scenario: Scenario) -> ControlConfig:
     """The scenario fixes the mission geometry: follow distance and height (and the camera's field of view);
-    speeds are raised to the scenario's ``vehicle.max_speed_m_s`` if the base configuration is slower.
+    speeds are raised to the scenario's ``vehicle.max_speed_m_s`` if the base configuration is slower; and, unless
+    ``base`` sets one, ``follow.ground_point_offset_m`` is half the target's length (the ground-plane distance is
+    measured to the box's bottom edge, the target's near end; the follow distance is to its centre).
     Everything else (gains, filter, state machine, limits) comes from ``base``."""
     import dataclasses
 
@@ -153,7 +155,9 @@ def control_for_scenario(base: ControlConfig, scenario: Scenario) -> ControlConf
     limits = base.limits
     speed = max(base.follow.max_speed_m_s, v.max_speed_m_s)
     limits = dataclasses.replace(limits, max_horizontal_speed_m_s=max(limits.max_horizontal_speed_m_s, speed))
-    follow = dataclasses.replace(base.follow, desired_distance_m=v.follow_distance_m, max_speed_m_s=speed)
+    offset = base.follow.ground_point_offset_m or scenario.target.dimensions_m()[0] / 2.0
+    follow = dataclasses.replace(base.follow, desired_distance_m=v.follow_distance_m, max_speed_m_s=speed,
+                                 ground_point_offset_m=offset)
     height = dataclasses.replace(base.height, desired_height_m=v.height_m)
     camera = dataclasses.replace(base.camera, hfov_deg=scenario.camera.hfov_deg, vfov_deg=0.0)
     return validate_config(dataclasses.replace(base, follow=follow, height=height, camera=camera, limits=limits),

@@ -20,7 +20,6 @@ from sim_replay.synthetic.ground import GroundMap, build_ground
 from sim_replay.synthetic.paths import GroundState, PathMotion
 from sim_replay.synthetic.scenario import Scenario, TargetSpec
 
-_DEFAULT_SIZES = {"car": (4.5, 1.9, 1.5), "truck": (8.0, 2.5, 3.0), "person": (0.5, 0.6, 1.75)}
 _SUN = np.array([0.4, -0.3, -0.87]) / np.linalg.norm([0.4, -0.3, -0.87])  # NED direction towards the sun
 _SKY_RGB = np.array([175, 195, 215], np.float32)
 
@@ -143,7 +142,7 @@ class SyntheticCamera:
         rng = np.random.default_rng(scenario.seed + 2000)
         self.objects: list[_Object] = []
         for t in scenario.targets:
-            size = tuple(t.size_m) if t.size_m else _DEFAULT_SIZES[t.kind]
+            size = t.dimensions_m()
             self.objects.append(_Object(t, PathMotion(np.array(t.waypoints), np.array(t.speeds), t.start_offset_m, t.loop),
                                         size, _car_sprite(rng, np.array(t.color_rgb, np.float32), t.kind)))
         self.target_index = next(k for k, t in enumerate(scenario.targets) if t.role == "target")

@@ -20,6 +20,9 @@ from common.strict_config import build_dataclass, raise_problems, read_config_fi
 BUILTIN_DIR = Path(__file__).with_name("scenarios")
 TEXTURE_NAMES = ("grass", "gravel", "brick", "moon", "camera")
 TARGET_KINDS = ("car", "person", "truck")
+#: Default ``[length, width, height]`` (m) of each target kind.
+DEFAULT_TARGET_SIZES_M: dict[str, tuple[float, float, float]] = {
+    "car": (4.5, 1.9, 1.5), "truck": (8.0, 2.5, 3.0), "person": (0.5, 0.6, 1.75)}
 OCCLUDER_KINDS = ("tree", "bridge")
 
 
@@ -93,6 +96,10 @@ class TargetSpec:
     size_m: Optional[list[float]] = None
     start_offset_m: float = 0.0
     loop: bool = False
+
+    def dimensions_m(self) -> tuple[float, float, float]:
+        """``(length, width, height)`` in metres: ``size_m``, else the kind's default."""
+        return tuple(self.size_m) if self.size_m else DEFAULT_TARGET_SIZES_M[self.kind]
 
 
 @dataclass

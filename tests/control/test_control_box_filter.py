@@ -46,9 +46,9 @@ def test_constant_velocity_target_with_noise_converges() -> None:
     assert f._kf.x.shape == (8, 1)  # column vectors throughout (filterpy 2.0.0 pitfall)
 
 
-def warmed_up(rng, frames: int) -> tuple[BoxKalmanFilter, float]:
+def warmed_up(rng, frames: int, config: FilterConfig | None = None) -> tuple[BoxKalmanFilter, float]:
     """A filter fed ``frames`` noisy truth boxes at 30 Hz; returns it and the next frame time (s)."""
-    f = BoxKalmanFilter()
+    f = BoxKalmanFilter(config)
     t = 0.0
     for _ in range(frames):
         f.step(t, noisy(rng, truth(t), 1.0), 0.9)
@@ -90,7 +90,7 @@ def test_dropped_frames_and_uneven_dt_are_handled() -> None:
 
 
 def test_coasting_reports_time_and_growing_uncertainty() -> None:
-    f, t = warmed_up(np.random.default_rng(4), 30)
+    f, t = warmed_up(np.random.default_rng(4), 30, FilterConfig(coast_velocity_tau_s=0.0))
     last = t - 1 / 30
     stds = []
     for _ in range(40):
@@ -99,8 +99,29 @@ def test_coasting_reports_time_and_growing_uncertainty() -> None:
         assert f.coast_time_s() == pytest.approx(t - last)
         t += 1 / 30
     assert all(b > a for a, b in zip(stds, stds[1:]))
-    # the prediction keeps moving with the estimated velocity
+    # the prediction keeps moving with the estimated velocity (constant-velocity coasting)
     assert center(f.box_xywh)[0] == pytest.approx(center(truth(t - 1 / 30))[0], abs=6.0)
+
+
+def test_coasting_rates_decay_with_the_coast_time_constant() -> None:
+    """Default coasting: from the second missed frame the rate decays as exp(-t / tau); the box stops about
+    rate x tau further on instead of running on."""
+    tau = FilterConfig().coast_velocity_tau_s
+    assert tau > 0.0
+    f, t = warmed_up(np.random.default_rng(4), 30)
+    f.step(t, None)  # the first miss: constant velocity
+    v0, x0 = f.velocity_px_s[0], center(f.box_xywh)[0]
+    assert v0 > 20.0
+    for k in range(1, 61):  # 2 s more of misses
+        f.step(t + k / 30, None)
+    assert f.velocity_px_s[0] == pytest.approx(v0 * math.exp(-2.0 / tau), rel=1e-6)
+    moved = center(f.box_xywh)[0] - x0
+    assert moved == pytest.approx(v0 * tau * (1.0 - math.exp(-2.0 / tau)), rel=1e-6)
+    assert moved < 0.3 * v0 * 2.0  # constant velocity would have moved v0 x 2 s
+    # a measurement ends the decay: the next prediction is constant-velocity again
+    f.step(t + 61 / 30, f.box_xywh)
+    state = f.state
+    assert center(f.predict_box(t + 62 / 30))[0] == pytest.approx(state[0] + state[4] / 30, abs=1e-9)
 
 
 def test_predict_box_does_not_change_the_filter_and_extrapolates() -> None:
@@ -130,7 +151,7 @@ def test_camera_rotation_compensation_keeps_a_static_target_static() -> None:
     cam = CameraIntrinsics.from_fov(640, 480, math.radians(80))
     results = {}
     for compensate in (True, False):
-        f = BoxKalmanFilter(FilterConfig(rotation_compensation=compensate))
+        f = BoxKalmanFilter(FilterConfig(rotation_compensation=compensate, coast_velocity_tau_s=0.0))
         yaw = 0.0
         t = 0.0
         az0 = math.radians(10)
@@ -168,7 +189,7 @@ def test_coasting_prediction_stays_within_the_image_plus_margin() -> None:
     # A target last seen moving fast to the right, then 20 s of misses (issue 14: the coasting box drifted to
     # x = +6,400 px and the controllers followed it).
     intr = CameraIntrinsics.from_fov(640, 480, math.radians(80.0))
-    f = BoxKalmanFilter()  # default prediction_margin_frac: 0.25
+    f = BoxKalmanFilter(FilterConfig(coast_velocity_tau_s=0.0))  # default prediction_margin_frac: 0.25
     t = 0.0
     for k in range(15):
         t = k / 15

@@ -44,6 +44,7 @@ class World:
     target_vn: float = 0.0
     target_ve: float = 0.0
     visible: bool = True
+    speed_gain: float = 1.0  # the autopilot flies this share of its horizontal speed command (PX4 SIH: ~0.88)
 
     def target_in_camera(self, z_of_point_m: float) -> tuple[float, float, float]:
         """Camera-frame coordinates (x right, y down, z forward) of a target point at height z."""
@@ -91,8 +92,8 @@ class World:
             vx_c, vy_c, vz_c, yr_c = cmd.vx_body_m_s, cmd.vy_body_m_s, cmd.vz_body_m_s, cmd.yaw_rate_rad_s
             gp_c = cmd.gimbal_pitch_rate_rad_s if cmd.gimbal_mode == "rate" else 0.0
         a = dt / tau_v
-        self.vx += a * (vx_c - self.vx)
-        self.vy += a * (vy_c - self.vy)
+        self.vx += a * (self.speed_gain * vx_c - self.vx)
+        self.vy += a * (self.speed_gain * vy_c - self.vy)
         self.vz += a * (vz_c - self.vz)
         self.yaw_rate += dt / tau_yaw * (yr_c - self.yaw_rate)
         c, s = math.cos(self.yaw), math.sin(self.yaw)
@@ -115,6 +116,7 @@ class Trace:
     states: list[FollowState] = field(default_factory=list)
     commands: list = field(default_factory=list)
     transitions: list = field(default_factory=list)
+    follower: Follower | None = None
 
 
 def run_loop(world: World, config: ControlConfig, duration_s: float, *, seed: int = 0, delay_s: float = 0.1,
@@ -158,6 +160,7 @@ def run_loop(world: World, config: ControlConfig, duration_s: float, *, seed: in
         if cmd is not None:
             world.advance(cmd, physics_dt)
         t += physics_dt
+    trace.follower = follower
     return trace
 
 

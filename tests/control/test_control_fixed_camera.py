@@ -142,7 +142,9 @@ def test_the_guard_holds_and_does_not_ratchet_down_when_the_vehicle_flies_below_
         outputs.append(vx)
         speed = 0.9 * vx  # the autopilot's steady deficit
     held = outputs[20:]
-    assert min(held) > 0.5 and max(held) - min(held) < 0.05, outputs
+    # It holds the speed it reached (which depends on the engagement blend and the jerk limit: 0.45 m/s with the
+    # defaults, 0.83 m/s without the jerk limit); ratcheting took it towards 0.
+    assert min(held) > 0.3 and max(held) - min(held) < 0.05, outputs
 
 
 def test_framing_by_height_climbs_for_a_box_near_the_top_and_comes_back_down() -> None:

@@ -69,7 +69,7 @@ def test_target_motion_estimates_ground_velocity_and_line_of_sight_rate() -> Non
 def _walking_config(**follow) -> ControlConfig:
     """ground_plane, with every issue-16 behaviour off unless ``follow`` turns it on (the comparison's base)."""
     cfg = ControlConfig()
-    base = {"target_velocity_feedforward": 0.0, "max_jerk_m_s3": 0.0}
+    base = {"target_velocity_feedforward": 0.0, "max_jerk_m_s3": 0.0, "approach_limit": False}
     cfg.follow = replace(cfg.follow, distance_source="ground_plane", **{**base, **follow})
     cfg.yaw = replace(cfg.yaw, target_motion_feedforward=0.0, max_jerk_deg_s3=0.0)
     cfg.state_machine = replace(cfg.state_machine, engage_blend_s=0.0)
@@ -175,3 +175,61 @@ def test_shaped_commands_still_shrink_with_the_coasting_limit() -> None:
     for t, c, s in rows:
         remaining = 1.0 - (t - coast.t_s) / cfg.state_machine.coast_timeout_s
         assert math.hypot(c.vx_body_m_s, c.vy_body_m_s) <= cfg.follow.max_speed_m_s * max(0.0, remaining) + 1e-6
+
+
+def _standing_target_engaged_too_far(approach_limit: bool):
+    cfg = ControlConfig()  # the shipped defaults: jerk limit, feed-forward and engagement blend on
+    cfg.follow = replace(cfg.follow, distance_source="ground_plane", approach_limit=approach_limit)
+    cfg.height = replace(cfg.height, desired_height_m=8.0)
+    world = World(target_n=18.0, height=12.0, gimbal_pitch=math.radians(-30))
+    trace = run_loop(world, cfg, 30.0, seed=3)
+    return np.array(trace.distance) - cfg.follow.desired_distance_m
+
+
+def test_approach_limit_brakes_in_time_to_stop_at_the_follow_distance() -> None:
+    """The jerk limiter's ramp and the vehicle's lag make a plain PID run past a standing target (2.99 m measured
+    with the limit off); the braking curve stops it at the follow distance (0.38 m)."""
+    without, with_limit = _standing_target_engaged_too_far(False), _standing_target_engaged_too_far(True)
+    assert without[0] > 7.0 and with_limit[0] > 7.0
+    assert -without.min() > 1.5
+    assert -with_limit.min() < 0.75
+    assert abs(with_limit[-1]) < 0.6
+
+
+def test_approach_curve_is_the_stopping_speed_for_the_distance_left() -> None:
+    from control.controllers import SpeedController
+
+    cfg = ControlConfig()
+    speed = SpeedController(cfg)
+    f = cfg.follow
+    assert speed.approach_speed_m_s(f.deadband_m) == 0.0
+    lag = f.braking_lag_s + f.max_accel_m_s2 / (2.0 * f.max_jerk_m_s3)
+    for error in (1.0, 5.0, 20.0):
+        v = speed.approach_speed_m_s(error)
+        # from v: lag x v at constant speed, then v^2 / (2 a) braking: exactly the room left
+        assert v * lag + v * v / (2.0 * f.max_accel_m_s2) == pytest.approx(error - f.deadband_m, rel=1e-9)
+        assert speed.approach_speed_m_s(-error) == v
+
+
+def _deficit_run(monkeypatch, learn_ratio: bool):
+    from control import motion_estimates
+
+    if not learn_ratio:
+        monkeypatch.setattr(motion_estimates.SpeedRatio, "update", lambda self, *args: 1.0)
+    cfg = ControlConfig()
+    cfg.follow = replace(cfg.follow, distance_source="ground_plane")
+    world = World(target_n=10.0, target_vn=3.5, gimbal_pitch=math.radians(-30), speed_gain=0.88)
+    trace = run_loop(world, cfg, 30.0, seed=6)
+    err = np.array(trace.distance) - cfg.follow.desired_distance_m
+    return float(np.mean(np.abs(window(trace, err, 15.0)))), trace.follower
+
+
+def test_an_autopilot_flying_below_its_command_still_closes_the_distance(monkeypatch) -> None:
+    """PX4 SIH flies ~0.88 of a speed command: the approach limit's bound is on the flown speed (the learned
+    ratio), so it does not hold the vehicle back behind a 3.5 m/s target."""
+    learned, follower = _deficit_run(monkeypatch, True)
+    assert follower.speed_ratio.ratio == pytest.approx(0.88, abs=0.03)
+    assert learned < 0.8, learned  # 0.63 m measured (the integrator works off the rest slowly)
+    monkeypatch.undo()
+    unlearned, _ = _deficit_run(monkeypatch, False)
+    assert unlearned > 1.5 * learned, (learned, unlearned)  # 1.28 m measured
