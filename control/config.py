@@ -257,12 +257,6 @@ class FollowConfig:
         "lateral_enabled, right axis) added to the speed command (0 = off, 1 = full); ground_plane only (box_size "
         "gives no metric ground offset).", ge=0.0, le=2.0,
     )
-    target_accel_lead_s: float = param(
-        0.0, "s", "Target-acceleration feed-forward: the target's estimated ground acceleration times this lead "
-        "time is added to the speed command (with the velocity feed-forward's share), so an autopilot whose "
-        "velocity lags its command by about this long keeps up with a braking or accelerating target (0 = off).",
-        ge=0.0, le=5.0,
-    )
     target_velocity_tau_s: float = param(
         0.5, "s", "Time constant of the low-pass on the estimated target and vehicle ground velocities used by "
         "the feed-forward terms.", gt=0.0, le=10.0,

@@ -360,9 +360,7 @@ class Follower:
                                         self.vehicle_motion.body_velocity_m_s(telemetry.yaw_rad)[0])
         if motion is not None and f.distance_source == "ground_plane":
             k = f.target_velocity_feedforward * scale / ratio
-            lead = f.target_accel_lead_s
-            ff_speed = (k * (motion.velocity_body_m_s[0] + lead * motion.accel_body_m_s2[0]),
-                        k * (motion.velocity_body_m_s[1] + lead * motion.accel_body_m_s2[1]))
+            ff_speed = (k * motion.velocity_body_m_s[0], k * motion.velocity_body_m_s[1])
             ff_yaw = self.config.yaw.target_motion_feedforward * scale * motion.line_of_sight_rate_rad_s
         weight = self.engage_blend.weight(t_s)
         desired = None

@@ -83,9 +83,6 @@ class TargetMotionEstimate:
     velocity_ne_m_s: tuple[float, float]
     velocity_body_m_s: tuple[float, float]
     line_of_sight_rate_rad_s: float
-    #: The target's ground acceleration in yaw-aligned body axes ``(forward, right)``, m/s^2 (the low-passed
-    #: velocity's rate, low-passed again with the same time constant).
-    accel_body_m_s2: tuple[float, float] = (0.0, 0.0)
 
 
 class TargetMotion:
@@ -99,7 +96,6 @@ class TargetMotion:
         self._last: tuple[float, float, float, float, float] | None = None  # t, target n/e, offset n/e
         self._velocity_ne = (0.0, 0.0)
         self._relative_ne = (0.0, 0.0)
-        self._accel_ne = (0.0, 0.0)
 
     def update(self, t_s: float, forward_m: float | None, right_m: float | None,
                telemetry: VehicleTelemetry) -> TargetMotionEstimate | None:
@@ -120,9 +116,6 @@ class TargetMotion:
                 vn, ve = self._velocity_ne
                 self._velocity_ne = (_blend(vn, (tn - tn0) / dt, dt, self.tau_s),
                                      _blend(ve, (te - te0) / dt, dt, self.tau_s))
-                an, ae = self._accel_ne
-                self._accel_ne = (_blend(an, (self._velocity_ne[0] - vn) / dt, dt, self.tau_s),
-                                  _blend(ae, (self._velocity_ne[1] - ve) / dt, dt, self.tau_s))
                 rn, re = self._relative_ne
                 self._relative_ne = (_blend(rn, (off_n - on0) / dt, dt, self.tau_s),
                                      _blend(re, (off_e - oe0) / dt, dt, self.tau_s))
@@ -133,9 +126,7 @@ class TargetMotion:
         los_rate = ((off_n / d) * re - (off_e / d) * rn) / d if d > 1e-3 else 0.0
         if not math.isfinite(los_rate):
             los_rate = 0.0
-        an, ae = self._accel_ne
-        return TargetMotionEstimate((vn, ve), (vn * c + ve * s, -vn * s + ve * c), los_rate,
-                                    (an * c + ae * s, -an * s + ae * c))
+        return TargetMotionEstimate((vn, ve), (vn * c + ve * s, -vn * s + ve * c), los_rate)
 
 
 #: :class:`SpeedRatio`: the command must exceed this (m/s) for a sample, and change by at most
