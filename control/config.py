@@ -247,9 +247,9 @@ class FollowConfig:
         err="m", out="m/s",
     )
     deadband_m: float = param(0.3, "m", "Distance/offset errors smaller than this are treated as zero.", ge=0.0, le=10.0)
-    max_accel_m_s2: float = param(2.1, "m/s^2", "Slew limit of the forward/lateral speed command.", gt=0.0, le=20.0)
+    max_accel_m_s2: float = param(3.5, "m/s^2", "Slew limit of the forward/lateral speed command.", gt=0.0, le=20.0)
     max_jerk_m_s3: float = param(
-        3.0, "m/s^3", "Jerk limit of the forward/lateral speed command: its acceleration (bounded by "
+        4.0, "m/s^3", "Jerk limit of the forward/lateral speed command: its acceleration (bounded by "
         "max_accel_m_s2) changes by at most this per second (0 = off: slew limit only).", ge=0.0, le=500.0,
     )
     target_velocity_feedforward: float = param(
