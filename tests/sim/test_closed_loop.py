@@ -111,3 +111,17 @@ def test_record_rerun_reproduces_the_flight_exactly_and_differs_with_other_gains
     fwd = dataclasses.replace(cfg.follow, forward_pid=dataclasses.replace(cfg.follow.forward_pid, kp=0.1))
     other = rerun(rec, dataclasses.replace(cfg, yaw=yaw, follow=fwd))
     assert not other.identical and other.max_abs_diff["vx_body_m_s"] > 0
+
+
+def test_the_scenario_sets_the_ground_point_at_half_the_targets_length_unless_the_config_does() -> None:
+    from control.config import ControlConfig
+    from sim_replay.flights.closed_loop import control_for_scenario
+    from sim_replay.synthetic.scenario import load_scenario
+
+    car, person = load_scenario("default"), load_scenario("person_walk")
+    assert car.target.dimensions_m()[0] == 4.5 and person.target.dimensions_m()[0] == 0.5
+    assert control_for_scenario(ControlConfig(), car).follow.ground_point_offset_m == 2.25
+    assert control_for_scenario(ControlConfig(), person).follow.ground_point_offset_m == 0.25
+    own = ControlConfig()
+    own.follow = dataclasses.replace(own.follow, ground_point_offset_m=1.0)
+    assert control_for_scenario(own, car).follow.ground_point_offset_m == 1.0
