@@ -141,8 +141,7 @@ class BoxKalmanFilter:
             raise ValueError(f"filter time must not go backwards: t_s={t_s} but the state is at {self._t_state_s}")
         if dt == 0.0:
             return
-        coasting = self._t_last_update_s is not None and self._t_state_s > self._t_last_update_s
-        self._kf.predict(F=self._transition(dt, self._coast_tau_s() if coasting else 0.0), Q=self._process_noise(dt))
+        self._kf.predict(F=self._transition_from_state(dt), Q=self._process_noise(dt))
         if self.config.rotation_compensation and intrinsics is not None:
             d_yaw, d_pitch = camera_yaw_rate_rad_s * dt, camera_pitch_rate_rad_s * dt
             if math.isfinite(d_yaw) and math.isfinite(d_pitch) and (d_yaw or d_pitch):
@@ -233,13 +232,14 @@ class BoxKalmanFilter:
         tracker's ``prior_box``. ``t_s`` before the state's time returns the current estimate."""
         self._require_started()
         dt = max(0.0, float(t_s) - self._t_state_s)
-        coasting = self._t_state_s > self._t_last_update_s
-        return self._box_from_state(self._bounded((self._transition(dt, self._coast_tau_s() if coasting else 0.0)
-                                                   @ self._kf.x)[:, 0]))
+        return self._box_from_state(self._bounded((self._transition_from_state(dt) @ self._kf.x)[:, 0]))
 
     # ------------------------------------------------------------------ model
-    def _coast_tau_s(self) -> float:
-        return self.config.coast_velocity_tau_s
+    def _transition_from_state(self, dt: float) -> np.ndarray:
+        """The transition over ``dt`` (s) from the current state: decaying rates once the filter is coasting (the
+        state is newer than the last accepted measurement), else constant velocity."""
+        coasting = self._t_state_s > self._t_last_update_s
+        return self._transition(dt, self.config.coast_velocity_tau_s if coasting else 0.0)
 
     @staticmethod
     def _transition(dt: float, tau_s: float = 0.0) -> np.ndarray:

@@ -222,7 +222,6 @@ class SpeedController:
             vx, vy = vx * limit / speed, vy * limit / speed
         return vx, vy
 
-
     def approach_speed_m_s(self, error_m: float) -> float:
         """``follow.approach_limit``'s braking curve: the largest speed (m/s) relative to the target from which the
         vehicle still stops within ``|error_m|`` (m, less the deadband) with the acceleration limit, the jerk

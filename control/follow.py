@@ -355,13 +355,14 @@ class Follower:
         ff_speed, ff_yaw = (0.0, 0.0), 0.0
         # Feed-forward needs a metric ground offset: only the ground_plane estimate gives one (box_size's offset
         # scales with the slant range, whose rate is not the target's ground speed).
+        ground_motion = motion if f.distance_source == "ground_plane" else None
+        vehicle_forward_m_s = self.vehicle_motion.body_velocity_m_s(telemetry.yaw_rad)[0]
         # The autopilot's flown / commanded speed: the feed-forward and the approach limit ask for flown speeds.
-        ratio = self.speed_ratio.update(t_s, self._last_forward_command_m_s,
-                                        self.vehicle_motion.body_velocity_m_s(telemetry.yaw_rad)[0])
-        if motion is not None and f.distance_source == "ground_plane":
+        ratio = self.speed_ratio.update(t_s, self._last_forward_command_m_s, vehicle_forward_m_s)
+        if ground_motion is not None:
             k = f.target_velocity_feedforward * scale / ratio
-            ff_speed = (k * motion.velocity_body_m_s[0], k * motion.velocity_body_m_s[1])
-            ff_yaw = self.config.yaw.target_motion_feedforward * scale * motion.line_of_sight_rate_rad_s
+            ff_speed = (k * ground_motion.velocity_body_m_s[0], k * ground_motion.velocity_body_m_s[1])
+            ff_yaw = self.config.yaw.target_motion_feedforward * scale * ground_motion.line_of_sight_rate_rad_s
         weight = self.engage_blend.weight(t_s)
         desired = None
         if weight < 1.0 and geometry.distance_m is not None:
@@ -379,13 +380,11 @@ class Follower:
             azimuth, elevation = self._gimbal_angles(geometry, telemetry, dt)
             gimbal = self.gimbal.update(azimuth, elevation, telemetry.gimbal_pitch_rad, telemetry.gimbal_yaw_rad, dt,
                                         blend_scale)
-        target_forward = (motion.velocity_body_m_s[0]
-                          if motion is not None and f.distance_source == "ground_plane" else None)
+        target_forward = ground_motion.velocity_body_m_s[0] if ground_motion is not None else None
         vx, vy = self.speed.update(geometry, dt, blend_scale, ff_speed, desired, target_forward, ratio)
         framing = self.fixed_camera and self.config.framing.enabled
         # the tilt budget of the target's box now (fixed camera), for the forward speed and the height offset
-        self.last_framing = (framing_bound(self.config.framing, box, cam, telemetry.pitch_rad,
-                                           self.vehicle_motion.body_velocity_m_s(telemetry.yaw_rad)[0])
+        self.last_framing = (framing_bound(self.config.framing, box, cam, telemetry.pitch_rad, vehicle_forward_m_s)
                              if framing else None)
         offset = self.framing_height.update(self.last_framing, dt) if framing else 0.0
         vz = self.height.update(telemetry.height_agl_m, dt, scale, offset)

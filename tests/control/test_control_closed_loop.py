@@ -45,7 +45,6 @@ class World:
     target_ve: float = 0.0
     visible: bool = True
     speed_gain: float = 1.0  # the autopilot flies this share of its horizontal speed command (PX4 SIH: ~0.88)
-    target_an: float = 0.0  # the target's acceleration north (m/s^2)
 
     def target_in_camera(self, z_of_point_m: float) -> tuple[float, float, float]:
         """Camera-frame coordinates (x right, y down, z forward) of a target point at height z."""
@@ -104,7 +103,6 @@ class World:
         self.yaw = (self.yaw + self.yaw_rate * dt + math.pi) % (2 * math.pi) - math.pi
         self.gimbal_pitch = min(math.radians(20), max(math.radians(-90), self.gimbal_pitch + gp_c * dt))
         self.target_n += self.target_vn * dt
-        self.target_vn += self.target_an * dt
         self.target_e += self.target_ve * dt
 
 

@@ -233,4 +233,3 @@ def test_an_autopilot_flying_below_its_command_still_closes_the_distance(monkeyp
     monkeypatch.undo()
     unlearned, _ = _deficit_run(monkeypatch, False)
     assert unlearned > 1.5 * learned, (learned, unlearned)  # 1.28 m measured
-
