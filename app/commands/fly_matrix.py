@@ -129,6 +129,9 @@ def run(args: argparse.Namespace) -> int:
                 **spec.describe(), "config": args.config, "duration_s": args.duration}
     result = fly_matrix(jobs, out, workers, settings, progress)
     print(result.markdown)
+    for row in result.rows:
+        for error in row.errors:
+            print(f"{row.scenario}/{row.personality} {error}")
     passed = sum(r.passed for r in result.rows)
     print(f"\ngoal met on {passed} of {len(result.rows)} rows; table: {result.markdown_path}, "
           f"data: {result.json_path}")

@@ -93,16 +93,30 @@ def fly_job(job: FlightJob) -> FlightOutcome:
         fly(scenario, cached_tracker(job.tracker), job.tracker.name, control,
             FlightOptions(personality=job.personality, speedup=job.speedup, duration_s=job.duration_s,
                           record_path=record))
-        metrics = compute_metrics(read_record(record))
+        flown = read_record(record)
+        metrics = compute_metrics(flown)
         write_metrics_json(metrics, job.out_dir)
         checks = flight_verdict(metrics, MATRIX_GOALS)
+        aborted = abort_of(flown.frames)
     except Exception as exc:  # one failed flight must not lose the others: it fails its row
         detail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
         return FlightOutcome(job.scenario, job.seed, job.personality, own, error=detail,
                              wall_s=time.monotonic() - started)
     return FlightOutcome(job.scenario, job.seed, job.personality, own,
                          goals={c.goal.key: (c.measurement.value, c.measurement.shown, c.mark.value) for c in checks},
-                         wall_s=time.monotonic() - started)
+                         error=aborted, wall_s=time.monotonic() - started)
+
+
+def abort_of(frames: Sequence[dict[str, Any]]) -> Optional[str]:
+    """``"follow aborted at T s: REASON"`` for the first transition into ``aborted`` in a record's frames, else
+    None. No matrix scenario has a pilot, link or camera fault, so an abort means the flight did not measure
+    what it is for (its goals would be scored on the few frames before it; a distance error of 0 % over 8
+    frames is no pass): the matrix fails the flight and says why."""
+    for frame in frames:
+        for tr in (frame.get("follow") or {}).get("transitions") or ():
+            if tr.get("to") == "aborted":
+                return f"follow aborted at {float(tr.get('t_s', float('nan'))):.2f} s: {tr.get('reason')}"
+    return None
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,7 @@
 """Telemetry encoding of the mocked autopilot: one builder per streamed message (``_BUILDERS``: HEARTBEAT,
 attitude, positions, home, SYS_STATUS, GPS, EXTENDED_SYS_STATE, gimbal v2 / legacy mount status,
-AUTOPILOT_VERSION), sent at the configured rates in simulated time, and STATUSTEXT.
+AUTOPILOT_VERSION), sent at the configured rates in simulated time (HEARTBEAT also at least once per its interval of real
+time, see :meth:`TelemetryEncoding._heartbeat_wall_due`), and STATUSTEXT.
 
 Frames and units as on the wire: local NED (m, m/s) with origin at home, WGS84 degrees x 1e7, altitudes in mm,
 yaw from north in radians, times in simulated ms / us since start.
@@ -8,6 +9,7 @@ yaw from north in radians, times in simulated ms / us since start.
 from __future__ import annotations
 
 import math
+import time
 from typing import Any, Callable
 
 from app.mavlink.dialect import mav
@@ -43,16 +45,28 @@ class TelemetryEncoding:
             link.send(msg)
 
     def _telemetry(self, now: float) -> None:
+        wall = time.monotonic()
         for name, interval in self._intervals.items():
             if interval is None:
                 continue
             due = self._next_due.get(name)
             if due is not None and now < due:
-                continue
-            self._next_due[name] = now + interval if due is None or now - due > interval else due + interval
+                if not self._heartbeat_wall_due(name, interval, wall):
+                    continue
+            else:
+                self._next_due[name] = now + interval if due is None or now - due > interval else due + interval
+            if name == "HEARTBEAT":
+                self._last_heartbeat_wall_s = wall
             out = self._BUILDERS[name](self, now)
             if out is not None:
                 self._broadcast(out)
+
+    def _heartbeat_wall_due(self, name: str, interval_s: float, wall_s: float) -> bool:
+        """HEARTBEAT is also due after ``interval_s`` of real time: it is the process's liveness signal, and a
+        paced simulation (:meth:`SimClock.hold_at`) can stand still for seconds of real time while the app's
+        loop works on a frame on a loaded host; the app judges the link by real time, as it must on a real
+        autopilot. Free-running at ``speedup`` >= 1 the simulated schedule always comes first."""
+        return name == "HEARTBEAT" and wall_s - self._last_heartbeat_wall_s >= interval_s
 
     def _heartbeat(self, now: float) -> Any:
         status = mav.MAV_STATE_ACTIVE if self.armed else mav.MAV_STATE_STANDBY

@@ -103,6 +103,7 @@ class MockAutopilot(CommandHandling, ParameterTable, TelemetryEncoding):
         for name, rate in cfg.telemetry_rates_hz.items():
             self._intervals[name] = (1.0 / rate) if rate > 0 else None
         self._next_due: dict[str, float] = {}
+        self._last_heartbeat_wall_s = -math.inf
         self._lock = threading.RLock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None

@@ -148,3 +148,29 @@ def test_packet_loss_and_latency(harness):
     if ack is not None:
         assert time.monotonic() - t0 >= 2 * 0.4 / mock.cfg.speedup * 0.9
     assert time.monotonic() - start < 120
+
+
+def test_paced_mock_keeps_its_heartbeat_in_real_time(harness):
+    """A closed-loop replay holds the simulated clock while the app works on a frame; on a loaded host that
+    is seconds of real time. The sim-time streams stand still then, but HEARTBEAT (the liveness signal the
+    app's link watchdog judges in real time) keeps coming once per second of real time."""
+    mock, ports = harness.mock("ardupilot", speedup=1.0)
+    gcs = harness.gcs(ports[0])
+    gcs.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    assert recv_type(gcs, "HEARTBEAT", 5.0) is not None
+    mock.run_until(mock.sim_time_s)
+    held_at = mock.sim_time_s
+    time.sleep(0.3)  # messages already on the wire
+    while gcs.recv_match(blocking=False) is not None:
+        pass
+    counts = {"HEARTBEAT": 0, "ATTITUDE": 0}
+    deadline = time.monotonic() + 3.5
+    while time.monotonic() < deadline:
+        msg = gcs.recv_match(type=list(counts), blocking=True, timeout=0.1)
+        if msg is not None:
+            counts[msg.get_type()] += 1
+    assert mock.sim_time_s == pytest.approx(held_at, abs=1e-6)
+    assert counts["ATTITUDE"] == 0  # sim-time streams wait for the clock
+    assert 3 <= counts["HEARTBEAT"] <= 5, counts
+    mock.run_until(None)
+    assert recv_type(gcs, "ATTITUDE", 2.0) is not None

@@ -10,7 +10,7 @@ import pytest
 from common.errors import UserError
 from app.flight_record import read_record
 from report_records import make_frame, make_truth, write_record
-from sim_replay.flights.matrix import FlightOutcome, markdown_table, rows_of
+from sim_replay.flights.matrix import FlightOutcome, abort_of, markdown_table, rows_of
 from sim_replay.report.metrics import compute_metrics
 from sim_replay.report.verdict import MATRIX_GOALS, Mark, flight_verdict
 
@@ -107,6 +107,19 @@ def test_matrix_rows_need_every_seed_except_for_the_reacquisition_share() -> Non
     assert not failed[0].passed and failed[0].errors == ["seed 102: UserError: boom"]
     table = markdown_table(failed)
     assert "| **goal** |" in table and "≤ 5 m/s^3 RMS" in table and "FAIL** (flight error)" in table
+
+
+def test_an_aborted_flight_is_a_matrix_error_not_a_pass() -> None:
+    """A flight whose follow loop aborted (here: the link watchdog) has only the frames before the abort to
+    score: the matrix must fail it and say why, not show a 0 % distance error as a pass."""
+    frames = [{"follow": {"transitions": [{"from": "idle", "to": "acquiring", "reason": "follow requested",
+                                           "t_s": 0.0}]}},
+              {"follow": {"transitions": []}},
+              {"follow": {"transitions": [{"from": "following", "to": "aborted",
+                                           "reason": "link to the autopilot lost", "t_s": 0.5333}]}},
+              {"follow": {"transitions": []}}]
+    assert abort_of(frames) == "follow aborted at 0.53 s: link to the autopilot lost"
+    assert abort_of(frames[:2]) is None and abort_of([{}]) is None
 
 
 @pytest.mark.parametrize("text,seeds", [("3", [101, 102, 103]), ("101,", [101]), ("7,9", [7, 9]),
