@@ -169,7 +169,8 @@ class _Placement:
 
     def __init__(self, scenario: Scenario) -> None:
         tgt = scenario.target
-        motion = PathMotion(np.array(tgt.waypoints), np.array(tgt.speeds), tgt.start_offset_m, tgt.loop)
+        motion = PathMotion(np.array(tgt.waypoints), np.array(tgt.speeds), tgt.start_offset_m, tgt.loop,
+                            tgt.turn_radius_m)
         st = motion.state(0.0)
         v = scenario.vehicle
         heading = math.radians(v.yaw_deg) if v.yaw_deg is not None else st.heading_rad

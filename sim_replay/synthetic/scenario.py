@@ -85,7 +85,9 @@ class TargetSpec:
     """A moving object on the ground: ``role`` target (the one to follow: exactly one) or distractor.
 
     ``waypoints`` are ``[north_m, east_m]`` rows; ``speeds`` are ``[time_s, speed_m_s]`` rows (piecewise
-    linear). ``size_m`` = [length, width, height] (default per kind). ``color_rgb`` 0..255.
+    linear). ``size_m`` = [length, width, height] (default per kind). ``color_rgb`` 0..255. ``turn_radius_m``
+    rounds the path's corners into arcs of that radius (metres; 0 = sharp corners, the heading jumps at a
+    waypoint: see :class:`sim_replay.synthetic.paths.PathMotion`).
     """
 
     waypoints: list[list[float]]
@@ -96,6 +98,7 @@ class TargetSpec:
     size_m: Optional[list[float]] = None
     start_offset_m: float = 0.0
     loop: bool = False
+    turn_radius_m: float = 0.0
 
     def dimensions_m(self) -> tuple[float, float, float]:
         """``(length, width, height)`` in metres: ``size_m``, else the kind's default."""
@@ -225,6 +228,7 @@ def _check(s: Scenario, errors: list[str]) -> None:
         need(t.size_m is None or (len(t.size_m) == 3 and all(_finite(x) and 0 < x <= 50 for x in t.size_m)),
              f"{k}.size_m", f"needs [length, width, height], each > 0 and <= 50 m, got {t.size_m!r}")
         within(t.start_offset_m, f"{k}.start_offset_m", 0, 100_000, "m")
+        within(t.turn_radius_m, f"{k}.turn_radius_m", 0, 1000, "m")
     for i, o in enumerate(s.occluders):
         k = f"occluders[{i}]"
         need(o.kind in OCCLUDER_KINDS, f"{k}.kind", f"unknown kind {o.kind!r} (choose from {', '.join(OCCLUDER_KINDS)})")

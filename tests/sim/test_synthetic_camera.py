@@ -100,6 +100,32 @@ def test_path_motion_integrates_the_speed_profile():
     assert m.state(100.0).speed_m_s == 0.0  # stopped at the end
 
 
+def test_rounded_corners_keep_speed_and_turn_the_heading_gradually():
+    """``turn_radius_m``: a right-angle corner becomes a 10 m arc; the distance along the path is still the
+    integral of the speed, each step moves exactly ``speed x dt``, and the heading turns at speed / radius."""
+    wp, speed = np.array([[0, 0], [60, 0], [60, 60], [120, 60], [120, 0]]), np.array([[0, 6.0]])
+    m = PathMotion(wp, speed, turn_radius_m=10.0)
+    assert m.length_m == pytest.approx(240.0 - 3 * (20.0 - 10.0 * math.pi / 2))  # each corner: 2 r -> r pi / 2
+    dt = 0.05
+    prev = m.state(0.0)
+    for t in np.arange(dt, 37.5, dt):
+        st = m.state(t)
+        assert math.hypot(st.north_m - prev.north_m, st.east_m - prev.east_m) == pytest.approx(6.0 * dt, rel=1e-4)  # an arc step: its chord
+        turn = (st.heading_rad - prev.heading_rad + math.pi) % (2 * math.pi) - math.pi
+        assert abs(turn) <= 6.0 * dt / 10.0 + 1e-9
+        prev = st
+    mid = m.state((50.0 + 10.0 * math.pi / 4) / 6.0)  # half-way round the first (clockwise) corner
+    assert mid.heading_rad == pytest.approx(math.pi / 4)
+    assert math.hypot(mid.north_m - 50.0, mid.east_m - 10.0) == pytest.approx(10.0)  # on the arc round (50, 10)
+    assert m.state(100.0).heading_rad == pytest.approx(-math.pi / 2)
+    sharp = PathMotion(wp, speed)
+    assert sharp.length_m == 240.0 and np.array_equal(sharp.polyline(), wp)  # 0 keeps the polyline as it was
+    short = PathMotion(np.array([[0, 0], [4, 0], [4, 4]]), speed, turn_radius_m=10.0)  # legs too short for r
+    assert short.length_m == pytest.approx(4.0 + 2.0 * math.pi / 2)  # shrunk to r = 2 m (half of each leg)
+    with pytest.raises(ValueError, match="turn radius"):
+        PathMotion(wp, speed, turn_radius_m=-1.0)
+
+
 def test_every_builtin_scenario_loads():
     names = builtin_scenarios()
     for required in ("default", "straight_road", "turns", "speed_changes", "stop_and_go", "occlusion_trees",
