@@ -36,6 +36,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per real second (default 1)")
     p.add_argument("--sysid", type=int, default=1, help="vehicle MAVLink system id (default 1)")
     p.add_argument("--gimbal", choices=("v2", "legacy", "none"), default="v2", help="gimbal protocol (default v2)")
+    p.add_argument("--gimbal-mount", choices=("stabilised", "body-fixed"), default="stabilised",
+                   help="stabilised: the gimbal holds its pitch relative to the horizon (ArduPilot's servo mount, "
+                        "gimbal devices); body-fixed: a tilt servo that pitches with the vehicle (default stabilised)")
     p.add_argument("--duration", type=float, default=None,
                    help="stop after this many real seconds (default: run until Ctrl-C)")
     p.set_defaults(func=run)
@@ -52,7 +55,8 @@ def run(args: argparse.Namespace) -> int:
     if not 1 <= args.sysid <= 255:
         raise UserError(f"--sysid {args.sysid} must be 1..255")
     cfg = MockConfig(personality=args.personality, listen=tuple(args.listen), speedup=args.speedup,
-                     system_id=args.sysid, gimbal=GimbalModelConfig(protocol=args.gimbal))
+                     system_id=args.sysid,
+                     gimbal=GimbalModelConfig(protocol=args.gimbal, stabilised=args.gimbal_mount == "stabilised"))
     try:
         mock = MockAutopilot(cfg)
     except OSError as exc:

@@ -172,14 +172,19 @@ class CommandHandling:
 
     def _gimbal_pitchyaw(self, pitch: float, yaw: float, pitch_rate: float, yaw_rate: float, flags: int) -> None:
         if math.isfinite(pitch) or math.isfinite(yaw):
+            stabilised = self.cfg.gimbal.stabilised
             cur_p, cur_y = self.gimbal.state.pitch_rad, self.gimbal.state.yaw_rad
+            if stabilised:
+                cur_p = self.gimbal.horizon_pitch_rad
             if math.isfinite(yaw) and flags & mav.GIMBAL_MANAGER_FLAGS_YAW_LOCK:
                 yaw = wrap_pi(yaw - self.model.state.yaw_rad)
             st = self.model.state
             if math.isfinite(pitch) and math.isfinite(yaw):
-                # protocol angles (pitch from the horizon, yaw from the heading) -> this body-mounted gimbal's
-                # angles at the vehicle's current attitude
-                pitch, yaw = body_relative_angles(GimbalAttitude(0.0, pitch, yaw, "vehicle"), st.roll_rad, st.pitch_rad)
+                # protocol angles (pitch from the horizon, yaw from the heading) -> this gimbal's angles at the
+                # vehicle's current attitude (a stabilised gimbal keeps the horizon-frame pitch as it is)
+                body_pitch, yaw = body_relative_angles(GimbalAttitude(0.0, pitch, yaw, "vehicle"), st.roll_rad,
+                                                       st.pitch_rad)
+                pitch = pitch if stabilised else body_pitch
             self.gimbal.set_angles(pitch if math.isfinite(pitch) else cur_p, yaw if math.isfinite(yaw) else cur_y)
         elif math.isfinite(pitch_rate) or math.isfinite(yaw_rate):
             self.gimbal.set_rates(pitch_rate if math.isfinite(pitch_rate) else 0.0,

@@ -72,9 +72,14 @@ def calibrated_dynamics(personality: str) -> "DynamicsConfig":
 @dataclass
 class GimbalModelConfig:
     """Simulated gimbal. ``protocol``: ``v2`` (gimbal manager + DO_MOUNT_CONTROL), ``legacy`` (only
-    DO_MOUNT_CONTROL and MOUNT_STATUS) or ``none``. Angles relative to the vehicle body, radians."""
+    DO_MOUNT_CONTROL and MOUNT_STATUS) or ``none``. Limits are angles relative to the vehicle body, radians."""
 
     protocol: str = "v2"
+    #: Pitch held relative to the horizon (ArduPilot's servo mount, MNTn_TYPE 1, subtracts the vehicle's lean
+    #: from its servo demand; brushless gimbal devices stabilise themselves): commanded pitch angles and rates
+    #: are horizon-frame and the body-relative angle moves against the vehicle's lean. False: a tilt servo
+    #: fixed to the body (commands and angles body-relative; the camera pitches with the vehicle).
+    stabilised: bool = True
     pitch_min_rad: float = -math.pi / 2
     pitch_max_rad: float = math.radians(30.0)
     yaw_min_rad: float = -math.pi

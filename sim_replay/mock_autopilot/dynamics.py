@@ -124,30 +124,64 @@ class GimbalState:
 
 
 class GimbalModel:
-    """Two-axis gimbal: follows an angle target or a rate target, with rate and angle limits."""
+    """Two-axis gimbal: follows an angle target or a rate target, with rate and angle limits.
+
+    The state is the servo position relative to the body. With ``cfg.stabilised`` (the default, as ArduPilot's
+    servo mount and self-stabilising gimbals) the pitch target is relative to the horizon: each step the servo
+    is driven to that pitch minus the vehicle's lean about the gimbal's pitch axis (ArduPilot's
+    ``AP_Mount_Servo::update_angle_outputs``: roll and pitch rotated by the gimbal's yaw), so the camera holds
+    its pitch while the vehicle tilts to accelerate or brake. Yaw is body-relative in both kinds."""
 
     def __init__(self, cfg: GimbalModelConfig) -> None:
         self.cfg = cfg
         self.state = GimbalState()
-        self._angle_target: tuple[float, float] | None = (0.0, 0.0)
+        self._angle_target: tuple[float, float] | None = (0.0, 0.0)  # (pitch, yaw); pitch horizon-frame if stabilised
         self._rate_target: tuple[float, float] = (0.0, 0.0)
+        self._lean_pitch_rad = 0.0  # the vehicle's lean about the gimbal's pitch axis at the last step
+        self._rate_pitch_rad: float | None = None  # stabilised rate mode: the integrated horizon-frame pitch
+
+    @property
+    def horizon_pitch_rad(self) -> float:
+        """The camera's pitch relative to the horizon now (servo angle plus the vehicle's lean; a body-fixed servo:
+        its angle), radians."""
+        return self.state.pitch_rad + self._lean_pitch_rad
 
     def set_angles(self, pitch_rad: float, yaw_rad: float) -> None:
-        """Point at body-relative angles (clamped to the gimbal's limits)."""
+        """Point at ``pitch_rad`` (relative to the horizon when stabilised, else to the body) and body-relative
+        ``yaw_rad``; clamped to the gimbal's limits."""
+        self._rate_pitch_rad = None
         self._angle_target = (_clamp(pitch_rad, self.cfg.pitch_min_rad, self.cfg.pitch_max_rad),
                               _clamp(wrap_pi(yaw_rad), self.cfg.yaw_min_rad, self.cfg.yaw_max_rad))
 
     def set_rates(self, pitch_rate_rad_s: float, yaw_rate_rad_s: float) -> None:
-        """Move at the given rates (clamped to the rate limit) until the next command."""
+        """Move at the given rates (clamped to the rate limit; pitch horizon-frame when stabilised) until the
+        next command."""
         lim = self.cfg.max_rate_rad_s
+        if self.cfg.stabilised and self._rate_pitch_rad is None:
+            self._rate_pitch_rad = self.horizon_pitch_rad
         self._angle_target = None
         self._rate_target = (_clamp(pitch_rate_rad_s, -lim, lim), _clamp(yaw_rate_rad_s, -lim, lim))
 
-    def step(self, dt_s: float) -> None:
-        """Advance by ``dt_s`` simulated seconds."""
+    def step(self, dt_s: float, vehicle_roll_rad: float = 0.0, vehicle_pitch_rad: float = 0.0) -> None:
+        """Advance by ``dt_s`` simulated seconds; the vehicle's roll and pitch (rad) matter when stabilised."""
         s, c = self.state, self.cfg
         lim = c.max_rate_rad_s
-        if self._angle_target is not None:
+        if c.stabilised:
+            self._lean_pitch_rad = (vehicle_pitch_rad * math.cos(s.yaw_rad)
+                                    - vehicle_roll_rad * math.sin(s.yaw_rad))
+            if self._angle_target is not None:
+                pitch_h, yaw_target = self._angle_target
+            else:
+                assert self._rate_pitch_rad is not None
+                self._rate_pitch_rad = _clamp(self._rate_pitch_rad + self._rate_target[0] * dt_s,
+                                              c.pitch_min_rad, c.pitch_max_rad)
+                pitch_h, yaw_target = self._rate_pitch_rad, s.yaw_rad + self._rate_target[1] * dt_s
+            # the servo slews (at its rate limit) to the demand that holds the horizon-frame pitch
+            dp = _clamp(pitch_h - self._lean_pitch_rad, c.pitch_min_rad, c.pitch_max_rad) - s.pitch_rad
+            dy = wrap_pi(yaw_target - s.yaw_rad)
+            rp = _clamp(dp / max(dt_s, 1e-6), -lim, lim) if dt_s > 0 else 0.0
+            ry = _clamp(dy / max(dt_s, 1e-6), -lim, lim) if dt_s > 0 else 0.0
+        elif self._angle_target is not None:
             dp = self._angle_target[0] - s.pitch_rad
             dy = wrap_pi(self._angle_target[1] - s.yaw_rad)
             rp = _clamp(dp / max(dt_s, 1e-6), -lim, lim) if dt_s > 0 else 0.0

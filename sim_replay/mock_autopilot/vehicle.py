@@ -215,7 +215,7 @@ class MockAutopilot(CommandHandling, ParameterTable, TelemetryEncoding):
             self._scheduled_faults(now)
             self._update_behaviour(now)
             self.model.step(max(0.0, now - self._last_step_s), self.armed)
-            self.gimbal.step(max(0.0, now - self._last_step_s))
+            self.gimbal.step(max(0.0, now - self._last_step_s), self.model.state.roll_rad, self.model.state.pitch_rad)
             self._last_step_s = now
             self._after_step(now)
             self._telemetry(now)

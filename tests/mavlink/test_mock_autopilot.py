@@ -174,3 +174,28 @@ def test_paced_mock_keeps_its_heartbeat_in_real_time(harness):
     assert 3 <= counts["HEARTBEAT"] <= 5, counts
     mock.run_until(None)
     assert recv_type(gcs, "ATTITUDE", 2.0) is not None
+
+
+@pytest.mark.parametrize("stabilised", [True, False])
+def test_gimbal_holds_its_pitch_against_the_vehicle_lean_when_stabilised(stabilised):
+    """ArduPilot's servo mount subtracts the vehicle's lean from its servo demand (``AP_Mount_Servo``), so a
+    vehicle that pitches down 10 deg to accelerate leaves the camera where it was pointed; a tilt servo fixed to
+    the body pitches the camera with the vehicle. Both in angle and in rate mode (rates are horizon-frame when
+    stabilised)."""
+    from sim_replay.mock_autopilot.config import GimbalModelConfig
+    from sim_replay.mock_autopilot.dynamics import GimbalModel
+
+    g = GimbalModel(GimbalModelConfig(stabilised=stabilised))
+    g.set_angles(math.radians(-45.0), 0.0)
+    for _ in range(100):
+        g.step(0.02, 0.0, 0.0)
+    lean = math.radians(-10.0)  # nose down: the camera would look 10 deg further down
+    for _ in range(50):
+        g.step(0.02, 0.0, lean)
+    camera = math.degrees(g.state.pitch_rad + lean)
+    assert camera == pytest.approx(-45.0 if stabilised else -55.0, abs=0.1)
+    g.set_rates(math.radians(5.0), 0.0)  # 1 s at 5 deg/s up, still leaning
+    for _ in range(50):
+        g.step(0.02, 0.0, lean)
+    camera = math.degrees(g.state.pitch_rad + lean)
+    assert camera == pytest.approx(-40.0 if stabilised else -50.0, abs=0.3)
