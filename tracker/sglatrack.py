@@ -57,6 +57,7 @@ class SGLATrackTracker(Tracker):
         self._search_buf = CropBuffer(vc.search_size_px)
         self._initialized = False
         self.state: Optional[BoxXYWH] = None
+        self._frames_since_template = 0
 
     @classmethod
     def from_checkpoint(cls, path: str | os.PathLike[str], config: Optional[SGLATrackConfig] = None) -> "SGLATrackTracker":
@@ -67,6 +68,18 @@ class SGLATrackTracker(Tracker):
         load_into(network, path, variant=config.variant)
         return cls(network, config)
 
+    def _maybe_update_template(self, frame: np.ndarray, box: BoxXYWH, score: float) -> None:
+        """``template_update_interval``: every that many frames, a frame scoring at least
+        ``template_update_min_score`` gives the template (cropped around its box as the first one was)."""
+        interval = self.config.template_update_interval
+        if interval <= 0:
+            return
+        self._frames_since_template += 1
+        if self._frames_since_template >= interval and score >= self.config.template_update_min_score:
+            crop = sample_target(frame, box, self._vc.template_factor, self._vc.template_size_px)
+            self.backend.set_template(crop.image)
+            self._frames_since_template = 0
+
     def initialize(self, frame: np.ndarray, box_xywh: Sequence[float]) -> None:
         frame = validate_frame(frame)
         box = validate_box(box_xywh, frame.shape, "init box")
@@ -74,6 +87,7 @@ class SGLATrackTracker(Tracker):
         self.backend.set_template(crop.image)
         self._initialized = True
         self.state = box
+        self._frames_since_template = 0
 
     def track(self, frame: np.ndarray, prior_box: Optional[Sequence[float]] = None) -> TrackResult:
         self._require_initialized(self._initialized)
@@ -95,6 +109,7 @@ class SGLATrackTracker(Tracker):
         new_state = clip_box(map_box_back(pred, state, crop.resize_factor, vc.search_size_px), H, W,
                              margin=self.config.clip_margin_px)
         self.state = new_state
+        self._maybe_update_template(frame, new_state, score)
         t3 = time.perf_counter()
         return TrackResult(
             box_xywh=new_state, score=score, selected_block=out.selected_block, blocks_run=out.blocks_run,

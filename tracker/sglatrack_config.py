@@ -32,6 +32,11 @@ class SGLATrackConfig:
             float32 reference), ``torch-fp32``, ``torch-bf16``, ``openvino``, ``openvino-fp32``,
             ``onnxruntime``, ``cuda-fp16``.
         threads: CPU threads of the OpenVINO / ONNX Runtime backends (default: torch's thread count).
+        template_update_interval: refresh the template from the tracked box every this many frames when the
+            frame's score is at least ``template_update_min_score`` (0: never; the official tracker keeps the
+            first frame's template). A car that turns shows another side within a second; a fixed template
+            stops matching it.
+        template_update_min_score: the score a frame needs for its box to become the template (0..1).
     """
 
     variant: str = "deit"
@@ -44,6 +49,8 @@ class SGLATrackConfig:
     fused_attn: bool = False
     backend: str = "auto"
     threads: Optional[int] = None
+    template_update_interval: int = 0
+    template_update_min_score: float = 0.7
 
     def validate(self) -> None:
         """Raise :class:`TrackerError` naming the first invalid field and value."""
@@ -57,5 +64,10 @@ class SGLATrackConfig:
             raise TrackerError(f"fixed_block must be one of the later blocks 6..11, got {self.fixed_block}")
         if self.backend not in BACKEND_NAMES:
             raise TrackerError(f"unknown inference backend {self.backend!r}; choose one of: {', '.join(BACKEND_NAMES)}")
+        if not (isinstance(self.template_update_interval, int) and 0 <= self.template_update_interval <= 10_000):
+            raise TrackerError(f"template_update_interval must be a frame count 0..10000, got "
+                               f"{self.template_update_interval!r}")
+        if not 0.0 < self.template_update_min_score <= 1.0:
+            raise TrackerError(f"template_update_min_score must be in (0, 1], got {self.template_update_min_score}")
         if self.threads is not None and not self.threads >= 1:
             raise TrackerError(f"threads must be at least 1, got {self.threads}")

@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 from app.commands.control_options import simulation_base_config
-from app.commands.tracker_options import add_tracker_options, tracker_spec
+from app.commands.tracker_options import FOLLOW_TEMPLATE_UPDATE_FRAMES, add_tracker_options, tracker_spec
 from common.errors import UserError
 
 #: Largest seed count ``--seeds N`` accepts (a larger single number is refused, not read as a seed).
@@ -35,7 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "'7,' (one seed) (default 5)")
     p.add_argument("--personality", default="both", choices=("ardupilot", "px4", "both"),
                    help="mocked autopilot(s) (default both)")
-    add_tracker_options(p)
+    add_tracker_options(p, FOLLOW_TEMPLATE_UPDATE_FRAMES)
     p.add_argument("--config", metavar="FILE", help="control configuration (default: replay's defaults)")
     p.add_argument("--duration", type=float, metavar="S", help="cap every flight at S simulated seconds")
     p.add_argument("--out", metavar="DIR", default="results/matrix", help="output folder (default results/matrix)")

@@ -22,7 +22,7 @@ from pathlib import Path
 from app.commands.control_options import load_control_config, simulation_base_config
 from app.commands.number_options import add_target_system_option, check_positive, check_target_system
 from app.commands.replay_faults import FAULT_KINDS, fault_options
-from app.commands.tracker_options import add_tracker_options, tracker_spec
+from app.commands.tracker_options import FOLLOW_TEMPLATE_UPDATE_FRAMES, add_tracker_options, tracker_spec
 from common.errors import UserError
 
 # The command line is the composition root: only here may `app` reach into `sim_replay` (lazily, inside
@@ -41,7 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="fly a running SITL or mock at this pymavlink URL instead of starting the mock "
                         "(simulation only: replay sets the follow mode, arms and takes off that vehicle)")
     add_target_system_option(p)
-    add_tracker_options(p)
+    add_tracker_options(p, FOLLOW_TEMPLATE_UPDATE_FRAMES)
     p.add_argument("--config", metavar="FILE", help="control configuration (TOML/YAML, see `sglafollow config`)")
     p.add_argument("--out", metavar="DIR", help="output folder (default results/replay/<scenario>)")
     p.add_argument("--seed", type=int, help="seed for textures, sprites and noise (default: the scenario's)")

@@ -20,7 +20,7 @@ import threading
 from typing import Optional
 
 from app.commands.number_options import add_target_system_option, check_frame_rate, check_target_system
-from app.commands.tracker_options import add_tracker_options, tracker_spec
+from app.commands.tracker_options import FOLLOW_TEMPLATE_UPDATE_FRAMES, add_tracker_options, tracker_spec
 from common.errors import UserError
 
 
@@ -37,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--record", metavar="FILE", help="write the flight record (JSON lines)")
     p.add_argument("--video", metavar="FILE", help="write the annotated video")
     p.add_argument("--fps", type=float, default=30.0, help="frame rate of image sequences (default 30)")
-    add_tracker_options(p)
+    add_tracker_options(p, FOLLOW_TEMPLATE_UPDATE_FRAMES)
     p.add_argument("--max-frames", type=int, metavar="N", help="stop after N frames")
     p.add_argument("--gcs-sysid", type=int, action="append", metavar="ID",
                    help="ground-station system id allowed to send tracking commands (repeatable; default 255, 245)")

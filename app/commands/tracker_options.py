@@ -18,9 +18,16 @@ from tracker.weights import SHIPPED_WEIGHTS_SUMMARY
 _DEFAULTS = SGLATrackConfig()
 
 
-def add_tracker_options(p: argparse.ArgumentParser) -> None:
+#: The follow commands' (``replay``, ``run``, ``fly-matrix``, ``tune``) template refresh, frames: a followed car
+#: turns and shows another side within a second (``turns``: in frame 55-100 % with the fixed template, 100 % with
+#: this). ``track`` and ``benchmark`` keep the official fixed first-frame template (0), the published protocol.
+FOLLOW_TEMPLATE_UPDATE_FRAMES = 5
+
+
+def add_tracker_options(p: argparse.ArgumentParser, template_update: int = _DEFAULTS.template_update_interval) -> None:
     """``--tracker``, ``--checkpoint``, ``--nano-models`` and SGLATrack's ``--variant``, ``--mode``,
-    ``--fixed-block``, ``--saturation-threshold``, ``--device``, ``--backend``, ``--threads``."""
+    ``--fixed-block``, ``--saturation-threshold``, ``--device``, ``--backend``, ``--template-update`` (default
+    ``template_update`` frames), ``--template-update-score``, ``--threads``."""
     g = p.add_argument_group("tracker", "which tracker and its options (see docs/tracker.md)")
     g.add_argument("--tracker", choices=TRACKER_NAMES, default=None,
                    help="tracker (default: sglatrack with --checkpoint; nano with --nano-models; else sglatrack "
@@ -44,6 +51,13 @@ def add_tracker_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--backend", default=_DEFAULTS.backend, choices=BACKEND_NAMES,
                    help="SGLATrack inference backend (default auto: the fastest this machine runs for the mode; "
                         "eager = the bit-exact float32 reference; see docs/tracker.md)")
+    g.add_argument("--template-update", type=int, default=template_update, metavar="N",
+                   help="SGLATrack: refresh the template from the tracked box every N frames whose score is at "
+                        f"least --template-update-score (default {template_update}; 0 = the official fixed "
+                        "first-frame template)")
+    g.add_argument("--template-update-score", type=float, default=_DEFAULTS.template_update_min_score,
+                   metavar="S", help="SGLATrack --template-update: the score a frame needs to give the template "
+                                     f"(default {_DEFAULTS.template_update_min_score})")
     g.add_argument("--threads", type=int, metavar="N",
                    help="CPU threads of the OpenVINO / ONNX Runtime backends (default: torch's, i.e. all cores "
                         "or OMP_NUM_THREADS)")
@@ -54,5 +68,7 @@ def tracker_spec(args: argparse.Namespace) -> TrackerSpec:
     :class:`tracker.errors.TrackerError` (the command line prints it, exit 2) for inconsistent options."""
     config = SGLATrackConfig(variant=args.variant, mode=args.mode, fixed_block=args.fixed_block,
                              saturation_threshold=args.saturation_threshold, device=args.device,
-                             backend=args.backend, threads=args.threads)
+                             backend=args.backend, threads=args.threads,
+                             template_update_interval=args.template_update,
+                             template_update_min_score=args.template_update_score)
     return choose_tracker(args.tracker, args.checkpoint, args.nano_models, config)

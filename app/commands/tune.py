@@ -24,7 +24,7 @@ from typing import Any, Optional
 from app.commands.control_options import load_control_config, simulation_base_config
 from app.commands.number_options import check_positive
 from app.commands.replay import MAX_DURATION_S
-from app.commands.tracker_options import add_tracker_options, tracker_spec
+from app.commands.tracker_options import FOLLOW_TEMPLATE_UPDATE_FRAMES, add_tracker_options, tracker_spec
 from common.errors import UserError
 
 #: Held-out scenarios of the comparison when --holdout is not given: the first two not tuned on.
@@ -53,7 +53,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="held-out scenarios (offline: records) of the base-vs-tuned comparison; 'none' skips it "
                         "(default: two built-in scenarios not tuned on; offline: the tuned records)")
     p.add_argument("--duration", type=float, metavar="S", help="cap every flight at S simulated seconds")
-    add_tracker_options(p)
+    add_tracker_options(p, FOLLOW_TEMPLATE_UPDATE_FRAMES)
     p.add_argument("--workers", type=int, metavar="N",
                    help="parallel trial processes on this machine (default: the CPU cores, at most 8)")
     p.add_argument("--ray-address", metavar="ADDRESS",

@@ -214,3 +214,28 @@ def test_track_command_rejects_a_huge_init_box_with_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "Traceback" not in err
     assert "(0.0, 0.0, 1000000000000.0, 1000000000000.0) is too large for the" in err and " frame " in err
+
+
+def test_template_update_refreshes_the_template_from_confident_frames_only(network):
+    """``template_update_interval``: every N frames a frame scoring at least the minimum gives the template (the
+    crop around its tracked box, as the first template); below the minimum the old template stays; 0 (the
+    official tracker) never replaces it."""
+    frames = [_frame(k) for k in range(7)]
+
+    def templates(**kw):
+        t = _tracker(network, **kw)
+        t.initialize(frames[0], (100, 100, 40, 30))
+        seen = [t.backend.template.clone()]
+        for f in frames[1:]:
+            t.track(f)
+            if not torch.equal(t.backend.template, seen[-1]):
+                seen.append(t.backend.template.clone())
+        return len(seen) - 1
+
+    assert templates() == 0
+    assert templates(template_update_interval=2, template_update_min_score=1e-6) == 3  # frames 2, 4, 6
+    assert templates(template_update_interval=2, template_update_min_score=1.0) == 0  # never that confident
+    with pytest.raises(TrackerError, match="template_update_interval"):
+        SGLATrackConfig(template_update_interval=-1).validate()
+    with pytest.raises(TrackerError, match="template_update_min_score"):
+        SGLATrackConfig(template_update_min_score=0.0).validate()
