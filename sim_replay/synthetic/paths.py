@@ -125,7 +125,7 @@ def _pieces(wp: np.ndarray, radius_m: float) -> list[_Piece]:
         u, w = dirs[k - 1], dirs[k]
         cross = float(u[0] * w[1] - u[1] * w[0])  # > 0: the heading turns clockwise (north towards east)
         angle = math.atan2(abs(cross), float(np.dot(u, w)))
-        if radius_m <= 0.0 or angle < 1e-6:
+        if radius_m <= 0.0 or angle < 1e-6 or angle > math.pi - 1e-6:  # straight on, or a U-turn in place
             arcs.append(None)
             continue
         tangent = min(radius_m * math.tan(angle / 2.0), legs[k - 1] / 2.0, legs[k] / 2.0)
