@@ -1,6 +1,8 @@
 """MAVSDK 4.x (an independent MAVLink implementation) as a ground station against the mock."""
 from __future__ import annotations
 
+import math
+
 import time
 
 import pytest
@@ -30,7 +32,10 @@ def test_mavsdk_sees_reads_and_commands_the_mock(harness, personality):
         pos = wait_until(lambda: (lambda p: p if abs(p.latitude_deg - mock.home[0]) < 1e-5 else None)(tel.position()),
                          10, "MAVSDK position")
         assert pos.relative_altitude_m == pytest.approx(0.0, abs=0.1)
-        assert tel.attitude_euler().roll_deg == pytest.approx(0.0, abs=1.0)
+        # the first ATTITUDE may come after the first position (MAVSDK reports NaN until then): wait for it
+        att = wait_until(lambda: (lambda a: a if math.isfinite(a.roll_deg) else None)(tel.attitude_euler()), 10,
+                         "MAVSDK attitude")
+        assert att.roll_deg == pytest.approx(0.0, abs=1.0)
         assert tel.armed() is False
         wait_until(lambda: tel.health().is_armable and tel.health().is_global_position_ok
                    and tel.health().is_home_position_ok, 10, "MAVSDK health")

@@ -264,7 +264,7 @@ def _moving_patch_video(path, n=30):
     return truth
 
 
-def test_teacher_pseudo_labels_follow_real_motion_and_are_cached(tmp_path):
+def test_teacher_pseudo_labels_follow_real_motion_and_are_cached(tmp_path, request):
     import cv2
 
     from sim_replay.training.data import teacher_sources, teacher_videos
@@ -272,6 +272,10 @@ def test_teacher_pseudo_labels_follow_real_motion_and_are_cached(tmp_path):
 
     # MIL samples with OpenCV's global random generator: seed it, so the labels do not depend on what ran before
     # in the session (a fresh-clone run that also flew the SITL tests drew a MIL track that lagged the patch)
+    # OpenCV's generator is per thread, and MIL may sample in OpenCV's worker threads: run it on this one
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    request.addfinalizer(lambda: cv2.setNumThreads(threads))
     cv2.setRNGSeed(7)
     clips = tmp_path / "clips"
     clips.mkdir()
