@@ -43,7 +43,6 @@ from sim_replay.flights.simulation_commands import SimulationCommands, retry_ref
 from sim_replay.mock_autopilot import MockAutopilot, MockConfig
 from sim_replay.mock_autopilot.config import GimbalModelConfig
 from sim_replay.synthetic.camera import CameraPose, SyntheticCamera
-from sim_replay.synthetic.paths import PathMotion
 from sim_replay.synthetic.scenario import Scenario
 from tracker.interface import Tracker
 
@@ -169,8 +168,7 @@ class _Placement:
 
     def __init__(self, scenario: Scenario) -> None:
         tgt = scenario.target
-        motion = PathMotion(np.array(tgt.waypoints), np.array(tgt.speeds), tgt.start_offset_m, tgt.loop,
-                            tgt.turn_radius_m)
+        motion = tgt.path_motion()
         st = motion.state(0.0)
         v = scenario.vehicle
         heading = math.radians(v.yaw_deg) if v.yaw_deg is not None else st.heading_rad

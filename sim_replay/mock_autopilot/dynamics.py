@@ -166,24 +166,21 @@ class GimbalModel:
         """Advance by ``dt_s`` simulated seconds; the vehicle's roll and pitch (rad) matter when stabilised."""
         s, c = self.state, self.cfg
         lim = c.max_rate_rad_s
+        target: tuple[float, float] | None = self._angle_target  # body-relative (pitch, yaw) to slew to
         if c.stabilised:
             self._lean_pitch_rad = (vehicle_pitch_rad * math.cos(s.yaw_rad)
                                     - vehicle_roll_rad * math.sin(s.yaw_rad))
-            if self._angle_target is not None:
-                pitch_h, yaw_target = self._angle_target
+            if target is not None:
+                pitch_h, yaw_target = target
             else:
                 assert self._rate_pitch_rad is not None
                 self._rate_pitch_rad = _clamp(self._rate_pitch_rad + self._rate_target[0] * dt_s,
                                               c.pitch_min_rad, c.pitch_max_rad)
                 pitch_h, yaw_target = self._rate_pitch_rad, s.yaw_rad + self._rate_target[1] * dt_s
-            # the servo slews (at its rate limit) to the demand that holds the horizon-frame pitch
-            dp = _clamp(pitch_h - self._lean_pitch_rad, c.pitch_min_rad, c.pitch_max_rad) - s.pitch_rad
-            dy = wrap_pi(yaw_target - s.yaw_rad)
-            rp = _clamp(dp / max(dt_s, 1e-6), -lim, lim) if dt_s > 0 else 0.0
-            ry = _clamp(dy / max(dt_s, 1e-6), -lim, lim) if dt_s > 0 else 0.0
-        elif self._angle_target is not None:
-            dp = self._angle_target[0] - s.pitch_rad
-            dy = wrap_pi(self._angle_target[1] - s.yaw_rad)
+            # the servo demand that holds the horizon-frame pitch
+            target = (_clamp(pitch_h - self._lean_pitch_rad, c.pitch_min_rad, c.pitch_max_rad), yaw_target)
+        if target is not None:  # slew at the rate limit
+            dp, dy = target[0] - s.pitch_rad, wrap_pi(target[1] - s.yaw_rad)
             rp = _clamp(dp / max(dt_s, 1e-6), -lim, lim) if dt_s > 0 else 0.0
             ry = _clamp(dy / max(dt_s, 1e-6), -lim, lim) if dt_s > 0 else 0.0
         else:

@@ -143,7 +143,7 @@ class SyntheticCamera:
         self.objects: list[_Object] = []
         for t in scenario.targets:
             size = t.dimensions_m()
-            self.objects.append(_Object(t, PathMotion(np.array(t.waypoints), np.array(t.speeds), t.start_offset_m, t.loop, t.turn_radius_m),
+            self.objects.append(_Object(t, t.path_motion(),
                                         size, _car_sprite(rng, np.array(t.color_rgb, np.float32), t.kind)))
         self.target_index = next(k for k, t in enumerate(scenario.targets) if t.role == "target")
         self._canopy = _canopy_texture(rng)

@@ -12,7 +12,6 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from sim_replay.synthetic.paths import PathMotion
 from sim_replay.synthetic.scenario import Scenario
 
 _TINTS = {
@@ -84,8 +83,7 @@ def build_ground(s: Scenario) -> GroundMap:
     gm = GroundMap([img], n_max, e_min, res)
     # Roads under the target paths (asphalt with a dashed centre line).
     for t in s.targets:
-        path = PathMotion(np.array(t.waypoints), np.array(t.speeds), t.start_offset_m, t.loop, t.turn_radius_m)
-        px = _to_px(gm, path.polyline(step_m=2.0 * res))
+        px = _to_px(gm, t.path_motion().polyline(step_m=2.0 * res))
         width = max(2, int(round(s.ground.road_width_m / res)))
         cv2.polylines(img, [px], False, (92, 92, 96), width, cv2.LINE_AA)
         cv2.polylines(img, [px], False, (105, 104, 108), max(1, width // 3), cv2.LINE_AA)

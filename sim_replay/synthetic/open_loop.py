@@ -12,7 +12,6 @@ from typing import Iterator, Optional
 import numpy as np
 
 from sim_replay.synthetic.camera import CameraPose, RenderedFrame, SyntheticCamera
-from sim_replay.synthetic.paths import PathMotion
 from sim_replay.synthetic.scenario import Scenario
 
 
@@ -43,8 +42,7 @@ def scripted_poses(scenario: Scenario, times_s: np.ndarray, follow: ScriptedFoll
     """Camera poses at ``times_s`` for the scripted follower of :func:`render_sequence`."""
     cam_rng = np.random.default_rng((scenario.seed if seed is None else seed) + 4000)
     tgt = scenario.target
-    motion = PathMotion(np.array(tgt.waypoints), np.array(tgt.speeds), tgt.start_offset_m, tgt.loop,
-                        tgt.turn_radius_m)
+    motion = tgt.path_motion()
     v = scenario.vehicle
     n = len(times_s)
     dt = float(times_s[1] - times_s[0]) if n > 1 else 1.0 / scenario.camera.fps

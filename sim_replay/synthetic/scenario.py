@@ -14,8 +14,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
+import numpy as np
+
 from common.errors import UserError
 from common.strict_config import build_dataclass, raise_problems, read_config_file
+from sim_replay.synthetic.paths import PathMotion
 
 BUILTIN_DIR = Path(__file__).with_name("scenarios")
 TEXTURE_NAMES = ("grass", "gravel", "brick", "moon", "camera")
@@ -99,6 +102,11 @@ class TargetSpec:
     start_offset_m: float = 0.0
     loop: bool = False
     turn_radius_m: float = 0.0
+
+    def path_motion(self) -> PathMotion:
+        """The object's motion along its (corner-rounded) path."""
+        return PathMotion(np.array(self.waypoints), np.array(self.speeds), self.start_offset_m, self.loop,
+                          self.turn_radius_m)
 
     def dimensions_m(self) -> tuple[float, float, float]:
         """``(length, width, height)`` in metres: ``size_m``, else the kind's default."""
