@@ -261,6 +261,18 @@ class FollowConfig:
         0.5, "s", "Time constant of the low-pass on the estimated target and vehicle ground velocities used by "
         "the feed-forward terms.", gt=0.0, le=10.0,
     )
+    target_accel_feedforward_s: float = param(
+        1.3, "s", "Lead on the target-velocity feed-forward: the target's estimated ground acceleration times this "
+        "is added to it (with the same share, target_velocity_feedforward), so the vehicle, whose flown speed lags "
+        "its command, starts to speed up or brake with the target instead of after it; the lead is at most the "
+        "estimated target speed (a braking target is never led into reversing). About the autopilot's velocity "
+        "response time (`sglafollow calibrate-mock`: ArduPilot 1.3 s, PX4 0.9 s). 0 = off; ground_plane only.",
+        ge=0.0, le=5.0,
+    )
+    target_accel_tau_s: float = param(
+        0.8, "s", "target_accel_feedforward_s: time constant of the low-pass on the target's acceleration (the "
+        "derivative of its low-passed ground velocity).", gt=0.0, le=10.0,
+    )
     approach_limit: bool = param(
         True, "-", "Bound the speed towards (and away from) the follow distance by a braking curve, relative to "
         "the target's estimated ground speed (ground_plane only): the relative speed is at most "

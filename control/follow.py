@@ -95,7 +95,7 @@ class Follower:
         self.soft_start = SoftStart(cfg.state_machine.soft_start_s)
         self.engage_blend = EngageBlend(cfg.state_machine.engage_blend_s)
         self.vehicle_motion = VehicleMotion()
-        self.target_motion = TargetMotion(cfg.follow.target_velocity_tau_s)
+        self.target_motion = TargetMotion(cfg.follow.target_velocity_tau_s, cfg.follow.target_accel_tau_s)
         #: The autopilot's flown / commanded forward speed (the approach limit's bound is on the flown speed).
         self.speed_ratio = SpeedRatio()
         self._last_forward_command_m_s = 0.0
@@ -361,7 +361,8 @@ class Follower:
         ratio = self.speed_ratio.update(t_s, self._last_forward_command_m_s, vehicle_forward_m_s)
         if ground_motion is not None:
             k = f.target_velocity_feedforward * scale / ratio
-            ff_speed = (k * ground_motion.velocity_body_m_s[0], k * ground_motion.velocity_body_m_s[1])
+            (tvf, tvr), (taf, tar) = ground_motion.velocity_body_m_s, self._led_acceleration(ground_motion)
+            ff_speed = (k * (tvf + taf), k * (tvr + tar))
             ff_yaw = self.config.yaw.target_motion_feedforward * scale * ground_motion.line_of_sight_rate_rad_s
         weight = self.engage_blend.weight(t_s)
         desired = None
@@ -380,7 +381,9 @@ class Follower:
             azimuth, elevation = self._gimbal_angles(geometry, telemetry, dt)
             gimbal = self.gimbal.update(azimuth, elevation, telemetry.gimbal_pitch_rad, telemetry.gimbal_yaw_rad, dt,
                                         blend_scale)
-        target_forward = ground_motion.velocity_body_m_s[0] if ground_motion is not None else None
+        # the approach limit's reference: the target's forward speed, led like the feed-forward
+        target_forward = (ground_motion.velocity_body_m_s[0] + self._led_acceleration(ground_motion)[0]
+                          if ground_motion is not None else None)
         vx, vy = self.speed.update(geometry, dt, blend_scale, ff_speed, desired, target_forward, ratio)
         framing = self.fixed_camera and self.config.framing.enabled
         # the tilt budget of the target's box now (fixed camera), for the forward speed and the height offset
@@ -412,6 +415,19 @@ class Follower:
             CommandMode.FOLLOW, vx, vy, vz, yaw_rate, gimbal_mode,
             gimbal.pitch_rate_rad_s, gimbal.yaw_rate_rad_s, gimbal.pitch_rad, gimbal.yaw_rad, reason,
         ), geometry
+
+    def _led_acceleration(self, motion: TargetMotionEstimate) -> tuple[float, float]:
+        """The speed (m/s, forward and right) the target-velocity feed-forward leads by:
+        ``follow.target_accel_feedforward_s`` x the target's estimated ground acceleration (m/s^2), no larger than
+        the estimated target speed (so the led velocity is between 0 and twice the estimate: a braking target is
+        never led into reversing, and the estimate's noise around a standing target is not amplified)."""
+        lead = self.config.follow.target_accel_feedforward_s
+        af, ar = motion.acceleration_body_m_s2
+        lf, lr = lead * af, lead * ar
+        size, speed = math.hypot(lf, lr), math.hypot(*motion.velocity_body_m_s)
+        if size > speed:
+            lf, lr = (lf * speed / size, lr * speed / size) if size > 0.0 else (0.0, 0.0)
+        return lf, lr
 
     def _gimbal_mode(self) -> str:
         """The gimbal command kind the controllers produce: ``none`` with a fixed camera or no gimbal axis."""

@@ -8,7 +8,9 @@ taken over the time since the position last changed (at most :data:`MAX_SAMPLE_G
 :class:`TargetMotion` estimates the target's ground velocity (NED, m/s) from the target's horizontal offset
 (from the filtered box and the camera geometry, :class:`control.controllers.TargetGeometry`, yaw-aligned
 body axes) and the vehicle's position: ``p_target = p_vehicle + R(yaw) (forward, right)``, differentiated and
-low-passed with time constant ``tau_s``; and the line-of-sight rate ``d/dt atan2(offset_e, offset_n)`` (rad/s)
+low-passed with time constant ``tau_s``; its acceleration, the derivative of that low-passed velocity low-passed
+again with ``accel_tau_s`` (zero until the velocity estimate has settled, :data:`ACCEL_WARM_UP_TAUS` x ``tau_s``
+after a reset, so the velocity estimate's own rise from zero is not read as an acceleration); and the line-of-sight rate ``d/dt atan2(offset_e, offset_n)`` (rad/s)
 that the target's motion relative to the vehicle causes (what the yaw loop must turn at to keep the bearing).
 """
 from __future__ import annotations
@@ -21,6 +23,8 @@ from control.telemetry import VehicleTelemetry
 
 #: Longest time (s) over which a position or heading difference is still a velocity.
 MAX_SAMPLE_GAP_S = 0.5
+#: :class:`TargetMotion`: the acceleration estimate starts this many velocity time constants after a reset.
+ACCEL_WARM_UP_TAUS = 3.0
 #: Time constant (s) of the low-pass on the vehicle's own velocity (telemetry positions are clean: short).
 VEHICLE_VELOCITY_TAU_S = 0.15
 
@@ -78,24 +82,30 @@ class VehicleMotion:
 @dataclass(frozen=True)
 class TargetMotionEstimate:
     """Target ground velocity ``(north, east)`` m/s, the same in yaw-aligned body axes ``(forward, right)`` m/s,
-    and the line-of-sight rate from the relative motion, rad/s (positive = the target moves to the right)."""
+    the line-of-sight rate from the relative motion, rad/s (positive = the target moves to the right), and the
+    target's ground acceleration in yaw-aligned body axes ``(forward, right)`` m/s^2 (zero while warming up)."""
 
     velocity_ne_m_s: tuple[float, float]
     velocity_body_m_s: tuple[float, float]
     line_of_sight_rate_rad_s: float
+    acceleration_body_m_s2: tuple[float, float] = (0.0, 0.0)
 
 
 class TargetMotion:
-    """Target ground velocity and line-of-sight rate from successive target offsets (see the module doc)."""
+    """Target ground velocity, acceleration and line-of-sight rate from successive target offsets (see the module
+    doc). ``tau_s``: velocity low-pass time constant (s); ``accel_tau_s``: acceleration low-pass time constant (s)."""
 
-    def __init__(self, tau_s: float) -> None:
+    def __init__(self, tau_s: float, accel_tau_s: float = 0.3) -> None:
         self.tau_s = float(tau_s)
+        self.accel_tau_s = float(accel_tau_s)
         self.reset()
 
     def reset(self) -> None:
         self._last: tuple[float, float, float, float, float] | None = None  # t, target n/e, offset n/e
         self._velocity_ne = (0.0, 0.0)
         self._relative_ne = (0.0, 0.0)
+        self._accel_ne = (0.0, 0.0)
+        self._age_s = 0.0  # time since the first sample after a reset
 
     def update(self, t_s: float, forward_m: float | None, right_m: float | None,
                telemetry: VehicleTelemetry) -> TargetMotionEstimate | None:
@@ -119,14 +129,21 @@ class TargetMotion:
                 rn, re = self._relative_ne
                 self._relative_ne = (_blend(rn, (off_n - on0) / dt, dt, self.tau_s),
                                      _blend(re, (off_e - oe0) / dt, dt, self.tau_s))
+                self._age_s += dt
+                if self._age_s >= ACCEL_WARM_UP_TAUS * self.tau_s:
+                    an, ae = self._accel_ne
+                    self._accel_ne = (_blend(an, (self._velocity_ne[0] - vn) / dt, dt, self.accel_tau_s),
+                                      _blend(ae, (self._velocity_ne[1] - ve) / dt, dt, self.accel_tau_s))
         self._last = (t_s, tn, te, off_n, off_e)
         vn, ve = self._velocity_ne
         rn, re = self._relative_ne
+        an, ae = self._accel_ne
         d = math.hypot(off_n, off_e)
         los_rate = ((off_n / d) * re - (off_e / d) * rn) / d if d > 1e-3 else 0.0
         if not math.isfinite(los_rate):
             los_rate = 0.0
-        return TargetMotionEstimate((vn, ve), (vn * c + ve * s, -vn * s + ve * c), los_rate)
+        return TargetMotionEstimate((vn, ve), (vn * c + ve * s, -vn * s + ve * c), los_rate,
+                                    (an * c + ae * s, -an * s + ae * c))
 
 
 #: :class:`SpeedRatio`: the command must exceed this (m/s) for a sample, and change by at most

@@ -4,7 +4,8 @@ gimbal loop.
 :class:`JerkLimiter` follows a target value (a velocity in m/s or a rate in rad/s) with its rate of change
 bounded by ``max_rate`` (the acceleration, units/s) and the change of that rate bounded by ``max_jerk``
 (units/s^2), braking in time so that it reaches a steady target without overshoot (up to one step's
-rounding). Variable ``dt`` in seconds.
+rounding); a target that jumps towards the value is overshot and returned to within the limits rather than
+landed on with a rate jump. Variable ``dt`` in seconds.
 
 :class:`LineOfSightFilter` smooths an angle (rad) with a critically damped second-order (type-2) filter:
 ``x' = v + 2 w e``, ``v' = w^2 e`` with ``e = z - x`` and ``w = 1 / tau``; it follows a constant angular rate
@@ -49,7 +50,9 @@ class JerkLimiter:
         step = self.max_jerk * dt_s
         self.rate = min(self.max_rate, max(-self.max_rate, self.rate + max(-step, min(step, wanted - self.rate))))
         new = self.value + self.rate * dt_s
-        if (new - target) * (self.value - target) < 0.0:  # crossed the target this step: land on it
+        if (new - target) * (self.value - target) < 0.0 and abs(self.rate) <= step:
+            # crossed the target this step at a rate the jerk limit may zero at once: land on it. A faster crossing
+            # (the target moved towards the value) overshoots and brakes back within the jerk limit instead.
             new, self.rate = target, 0.0
         self.value = new
         return new
