@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 from app.commands.control_options import simulation_base_config
+from app.commands.number_options import add_mock_latency_option, mock_latency_s
 from app.commands.tracker_options import FOLLOW_TEMPLATE_UPDATE_FRAMES, add_tracker_options, tracker_spec
 from common.errors import UserError
 
@@ -42,6 +43,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, metavar="N",
                    help="parallel flight processes (default: the CPU cores, at most 8)")
     p.add_argument("--speedup", type=float, default=20.0, help="mock's maximum time rate (default 20)")
+    add_mock_latency_option(p)
     p.set_defaults(func=run)
 
 
@@ -108,12 +110,14 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--workers must be at least 1, got {args.workers}")
     if not args.speedup > 0:
         raise UserError(f"--speedup must be positive, got {args.speedup}")
+    latency = mock_latency_s(args.mock_latency)
     workers = args.workers or min(os.cpu_count() or 1, 8)
     personalities = ("ardupilot", "px4") if args.personality == "both" else (args.personality,)
     base = simulation_base_config(args.config)
     spec = tracker_spec(args)
     out = Path(args.out)
-    jobs = [FlightJob(s, seed, p, out / Path(s).stem / p / f"seed{seed}", base, spec, args.duration, args.speedup)
+    jobs = [FlightJob(s, seed, p, out / Path(s).stem / p / f"seed{seed}", base, spec, args.duration, args.speedup,
+                      latency)
             for s in scenarios for p in personalities for seed in seeds]
     print(f"fly-matrix: {len(scenarios)} scenario(s) x {len(personalities)} personality(ies) x {len(seeds)} "
           f"seed(s) = {len(jobs)} flights, tracker {spec.name}, {workers} worker(s)", file=sys.stderr)
@@ -126,7 +130,8 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr, flush=True)
 
     settings = {"scenarios": scenarios, "seeds": seeds, "personalities": list(personalities),
-                **spec.describe(), "config": args.config, "duration_s": args.duration}
+                **spec.describe(), "config": args.config, "duration_s": args.duration,
+                "mock_latency": "real" if latency is None else f"{latency * 1e3:g} ms"}
     result = fly_matrix(jobs, out, workers, settings, progress)
     print(result.markdown)
     for row in result.rows:

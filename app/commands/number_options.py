@@ -43,3 +43,30 @@ def check_target_system(value: int) -> int:
     if not 1 <= value <= 255:
         raise UserError(f"--target-system {value}: a MAVLink system id is 1..255")
     return value
+
+
+#: Largest fixed ``--mock-latency`` accepted, milliseconds (the flight loop caps a measured one at 500 ms too).
+MAX_MOCK_LATENCY_MS = 500.0
+
+
+def add_mock_latency_option(parser: argparse.ArgumentParser) -> None:
+    """``--mock-latency real|MS``: when the paced mock applies a frame's setpoint (see :func:`mock_latency_s`)."""
+    parser.add_argument("--mock-latency", default="0", metavar="real|MS",
+                        help="mocked autopilot only: the frame-to-setpoint latency the mock flies with. 0 (default): "
+                             "none, the mock's clock waits for the loop; 'real': the loop's own measured rendering and "
+                             "processing time, dropping the frames that come while it is busy, as a real-time SITL "
+                             "flight does; or a fixed latency in milliseconds")
+
+
+def mock_latency_s(text: str) -> Optional[float]:
+    """``--mock-latency``'s value as :class:`sim_replay.flights.closed_loop.FlightOptions` ``mock_latency_s``: ``real``
+    -> None (measured), else milliseconds (0..:data:`MAX_MOCK_LATENCY_MS`) -> seconds. Raises :class:`UserError`."""
+    if text.strip().lower() == "real":
+        return None
+    try:
+        ms = float(text)
+    except ValueError:
+        raise UserError(f"--mock-latency {text!r}: give 'real' or a latency in milliseconds") from None
+    if not math.isfinite(ms) or not 0.0 <= ms <= MAX_MOCK_LATENCY_MS:
+        raise UserError(f"--mock-latency {text!r}: milliseconds must be 0..{MAX_MOCK_LATENCY_MS:g}")
+    return ms / 1e3

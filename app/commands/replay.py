@@ -17,10 +17,12 @@ import dataclasses
 import logging
 import sys
 import time
+from typing import Optional
 from pathlib import Path
 
 from app.commands.control_options import load_control_config, simulation_base_config
-from app.commands.number_options import add_target_system_option, check_positive, check_target_system
+from app.commands.number_options import (add_mock_latency_option, add_target_system_option, check_positive,
+                                         check_target_system, mock_latency_s)
 from app.commands.replay_faults import FAULT_KINDS, fault_options
 from app.commands.tracker_options import FOLLOW_TEMPLATE_UPDATE_FRAMES, add_tracker_options, tracker_spec
 from common.errors import UserError
@@ -47,6 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, help="seed for textures, sprites and noise (default: the scenario's)")
     p.add_argument("--duration", type=float, metavar="S", help="flight length in simulated seconds")
     p.add_argument("--speedup", type=float, default=20.0, help="mock's maximum time rate (default 20)")
+    add_mock_latency_option(p)
     p.add_argument("--no-video", action="store_true", help="do not write the annotated video")
     p.add_argument("--fault", action="append", metavar="KIND@START[:END]",
                    help=f"inject a fault at scenario times in seconds (repeatable; kinds: {', '.join(FAULT_KINDS)}), "
@@ -64,9 +67,14 @@ def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     check_positive(args.duration, "--duration", "simulated seconds", MAX_DURATION_S)
     check_positive(args.speedup, "--speedup", "simulated seconds per real second")
+    latency = mock_latency_s(args.mock_latency)
+    if args.connect and latency != 0.0:
+        raise UserError("--mock-latency applies to the mocked autopilot only: a --connect vehicle flies in real time, "
+                        "with the loop's real latency")
     if args.record:
         flight_only = [o for o, given in (("--fault", args.fault), ("--duration", args.duration is not None),
-                                          ("--connect", args.connect), ("--list-scenarios", args.list_scenarios))
+                                          ("--connect", args.connect), ("--list-scenarios", args.list_scenarios),
+                                          ("--mock-latency", latency != 0.0))
                        if given]
         if flight_only:
             raise UserError(f"--record re-runs a recorded flight offline; {', '.join(flight_only)} "
@@ -81,10 +89,10 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     if args.seed is not None:
         scenario = dataclasses.replace(scenario, seed=args.seed)
-    return _fly(args, scenario)
+    return _fly(args, scenario, latency)
 
 
-def _fly(args: argparse.Namespace, scenario) -> int:
+def _fly(args: argparse.Namespace, scenario, latency: Optional[float]) -> int:
     from app.output_paths import check_output_dir
     from sim_replay.flights.closed_loop import FlightOptions, control_for_scenario, fly
     from sim_replay.report import write_report
@@ -112,7 +120,7 @@ def _fly(args: argparse.Namespace, scenario) -> int:
                  FlightOptions(personality=args.personality, connect=args.connect, speedup=args.speedup,
                                duration_s=args.duration, record_path=record, video_path=video,
                                progress=not args.quiet, target_system=check_target_system(args.target_system),
-                               **faults))
+                               mock_latency_s=latency, **faults))
     summary = write_report(record, out, video_path=video)
     wall = time.monotonic() - t0
     _print_summary(summary, result, wall, tracker_name, note, out)

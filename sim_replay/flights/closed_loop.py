@@ -73,6 +73,12 @@ class FlightOptions:
         target_system: MAVLink system id of the vehicle (``connect``; PX4 SITL instance N has N + 1).
         mock_gimbal: the mock's gimbal protocol: ``v2``, ``legacy`` or ``none`` (a vehicle without a gimbal: the
             camera is fixed to the body at the control configuration's ``camera.fixed_pitch_deg``).
+        mock_latency_s: the paced mock only: how long (simulated s) after a frame's capture its setpoint reaches the
+            vehicle. ``0`` (default): at once (the mock's clock waits for the loop). ``None``: the loop's own measured
+            rendering and processing time, as on a real-time autopilot: the mock runs on by the frame's rendering time
+            plus the previous frame's processing time before the loop reads telemetry and sends, and the frames that
+            arrive while the loop is still busy are dropped (as ``connect`` drops them). A number: that fixed
+            latency, frames dropped the same way.
     """
 
     personality: str = "ardupilot"
@@ -91,6 +97,7 @@ class FlightOptions:
     on_frame: Optional[Callable[[int, int], None]] = None
     target_system: int = 1
     mock_gimbal: str = "v2"
+    mock_latency_s: Optional[float] = 0.0
 
 
 @dataclass
@@ -132,6 +139,11 @@ def point_gimbal(link: AutopilotLink, pitch_deg: float, timeout_s: float) -> Non
              timeout_s, "the gimbal to reach its start angle")
 
 
+#: ``FlightOptions.mock_latency_s = None``: a measured processing time above this (s) is taken as this (a stall, e.g.
+#: the tracker's first call, is not a latency the vehicle would keep flying blind through).
+MAX_MOCK_LATENCY_S = 0.5
+
+
 def advance_mock(mock: MockAutopilot, sim_time_s: float) -> None:
     """Let the paced mock run up to ``sim_time_s`` (simulated seconds), wait until it is there, and give the
     telemetry of that instant a moment to reach the link."""
@@ -164,7 +176,12 @@ def control_for_scenario(base: ControlConfig, scenario: Scenario) -> ControlConf
 
 
 class _Placement:
-    """Vehicle local NED (home at take-off) <-> scenario world NED."""
+    """Vehicle local NED (home at take-off) <-> scenario world NED.
+
+    Until :meth:`anchor` the vehicle's local origin is the scenario's start point and its local north the scenario's
+    start heading; :meth:`anchor` maps the vehicle's pose when the flight starts (after take-off) onto that start
+    point and heading instead, so a vehicle that took off facing elsewhere (ArduPilot SITL's home heading is 353
+    deg) or drifted starts the flight as the scenario describes, target ahead, as the mock does."""
 
     def __init__(self, scenario: Scenario) -> None:
         tgt = scenario.target
@@ -177,13 +194,19 @@ class _Placement:
         else:
             n0 = st.north_m - v.follow_distance_m * math.cos(heading)
             e0 = st.east_m - v.follow_distance_m * math.sin(heading)
-        self.origin_ne = np.array([n0, e0])
-        self.yaw0 = heading
-        c, s = math.cos(heading), math.sin(heading)
+        self.start_ne = np.array([n0, e0])
+        self.heading = heading
+        self.anchor(0.0, 0.0, 0.0)
+
+    def anchor(self, north_m: float, east_m: float, yaw_rad: float) -> None:
+        """The vehicle's local pose (m, rad) that is the scenario's start point and heading."""
+        self.local_ne = np.array([north_m, east_m])
+        self.yaw0 = self.heading - yaw_rad  # world yaw = local yaw + yaw0
+        c, s = math.cos(self.yaw0), math.sin(self.yaw0)
         self.rot = np.array([[c, -s], [s, c]])
 
     def to_world(self, north_m: float, east_m: float) -> tuple[float, float]:
-        w = self.origin_ne + self.rot @ np.array([north_m, east_m])
+        w = self.start_ne + self.rot @ (np.array([north_m, east_m]) - self.local_ne)
         return float(w[0]), float(w[1])
 
 
@@ -221,7 +244,20 @@ def fly(scenario: Scenario, tracker: Tracker, tracker_name: str, control: Contro
             where = f"at {options.connect}" if options.connect is not None else "(the mocked autopilot)"
             raise UserError(f"cannot connect to the vehicle {where}: {exc}") from None
         take_off(link, mock, scenario)
+        _anchor(placement, link, mock)
         return _fly_loop(scenario, camera, placement, tracker, tracker_name, control, options, link, mock)
+
+
+def _anchor(placement: _Placement, link: AutopilotLink, mock: Optional[MockAutopilot]) -> None:
+    """Anchor the scenario on the vehicle's pose after take-off: the mock's true state, or the real autopilot's
+    reported position and heading."""
+    if mock is not None:
+        _, _, st = mock.snapshot()
+        placement.anchor(st.position_ned_m[0], st.position_ned_m[1], st.yaw_rad)
+        return
+    t = link.telemetry
+    pos = t.position_ned_m or (0.0, 0.0, 0.0)
+    placement.anchor(pos[0], pos[1], t.yaw_rad or 0.0)
 
 
 def take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scenario) -> None:
@@ -319,11 +355,19 @@ def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement
     events: list[str] = []
     last_progress = t0_wall
     ended = "end of scenario"
+    latency_s = options.mock_latency_s if options.mock_latency_s is not None else 0.0  # capture to setpoint, s
+    processing_s = 0.0  # mock_latency_s None: the previous frame's processing time (the prediction for this one)
+    flown_s = 0.0
+    busy_until_s = -math.inf  # paced mock with a latency: the loop's scenario time of its next free moment
     try:
         for k in range(n_frames):
             t_s = k / fps
+            flown_s = (k + 1) / fps  # frames dropped as a real-time camera drops them still pass
             if mock is not None:
                 advance_mock(mock, t0_sim + t_s)
+                if t_s < busy_until_s - 1e-9:  # the loop is still working on an earlier frame: a real-time camera
+                    _inject(k, t_s, fps, options, mock, link, events, recorder)  # drops this one; faults still come
+                    continue
             else:
                 # A real autopilot runs in real time: like a real camera, frames the loop had no time for are
                 # dropped (scenario time stays wall time, so the target and the vehicle share one clock).
@@ -341,7 +385,9 @@ def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement
                 speed = math.hypot(v[0], v[1]) if v else math.nan
             stalled = (options.camera_stall_from_s is not None and t_s >= options.camera_stall_from_s
                        and (options.camera_stall_to_s is None or t_s < options.camera_stall_to_s))
+            render_started = time.monotonic()
             rendered = camera.render(t_s, pose)
+            render_s = time.monotonic() - render_started
             tgt = rendered.target
             dist = math.hypot(tgt.state.north_m - pose.north_m, tgt.state.east_m - pose.east_m)
             truth = {"box_xywh": list(tgt.box_xywh) if tgt.box_xywh else None,
@@ -353,7 +399,19 @@ def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement
                 if tgt.box_xywh is None:
                     raise UserError(f"scenario {scenario.name}: the target is not visible in the first frame")
                 _select_from_ground_station(loop, frame, tgt.box_xywh)
+            measured = mock is not None and options.mock_latency_s is None
+            if measured:  # this frame's rendering (the camera's share) and the previous frame's processing time
+                latency_s = min(render_s + processing_s, MAX_MOCK_LATENCY_S)
+            if mock is not None and latency_s > 0.0:
+                # the loop reads telemetry and its setpoint lands one latency after the capture
+                advance_mock(mock, t0_sim + t_s + latency_s)
             step = loop.process(None if stalled else frame, t_s)
+            if measured:
+                lat = step.latency_ms
+                processing_s = max(0.0, lat.get("total", 0.0) - lat.get("capture_to_tracker", 0.0)) / 1e3
+                latency_s = min(render_s + processing_s, MAX_MOCK_LATENCY_S)
+            if mock is not None and latency_s > 0.0:
+                busy_until_s = t_s + latency_s
             states.append(step.follow.state.value)
             distances.append(dist)
             speeds.append(speed)
@@ -371,11 +429,11 @@ def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement
         raise
     finally:
         # The paced mock runs free again after the loop's brake, so it applies it.
-        session.end(len(states) / fps, ended, f"flight ended: {ended}",
+        session.end(flown_s, ended, f"flight ended: {ended}",
                     then=(lambda: mock.run_until(None)) if mock is not None else None)
         if options.progress:
             print(file=sys.stderr)
-    return FlightResult(frames=len(states), wall_s=time.monotonic() - t0_wall, sim_s=len(states) / fps,
+    return FlightResult(frames=len(states), wall_s=time.monotonic() - t0_wall, sim_s=flown_s,
                         final_state=states[-1] if states else "idle", states=states, distances_m=distances, vehicle_speeds_m_s=speeds,
                         target_in_frame=in_frame, setpoints_sent=loop.setpoints_sent, events=events,
                         record_path=options.record_path, video_path=options.video_path)

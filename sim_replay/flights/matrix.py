@@ -43,6 +43,8 @@ class FlightJob:
         tracker: the tracker flown.
         duration_s: flight length cap, simulated seconds (None: the scenario's).
         speedup: the mock's maximum simulated-time rate.
+        mock_latency_s: :class:`sim_replay.flights.closed_loop.FlightOptions` ``mock_latency_s`` (0: none; None:
+            the loop's measured latency).
     """
 
     scenario: str
@@ -53,6 +55,7 @@ class FlightJob:
     tracker: TrackerSpec
     duration_s: Optional[float] = None
     speedup: float = 20.0
+    mock_latency_s: Optional[float] = 0.0
 
 
 @dataclass(frozen=True)
@@ -92,7 +95,7 @@ def fly_job(job: FlightJob) -> FlightOutcome:
         record = job.out_dir / "record.jsonl"
         fly(scenario, cached_tracker(job.tracker), job.tracker.name, control,
             FlightOptions(personality=job.personality, speedup=job.speedup, duration_s=job.duration_s,
-                          record_path=record))
+                          record_path=record, mock_latency_s=job.mock_latency_s))
         flown = read_record(record)
         metrics = compute_metrics(flown)
         write_metrics_json(metrics, job.out_dir)

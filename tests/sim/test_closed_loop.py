@@ -125,3 +125,51 @@ def test_the_scenario_sets_the_ground_point_at_half_the_targets_length_unless_th
     own = ControlConfig()
     own.follow = dataclasses.replace(own.follow, ground_point_offset_m=1.0)
     assert control_for_scenario(own, car).follow.ground_point_offset_m == 1.0
+
+
+@pytest.mark.slow
+def test_mock_latency_delays_the_setpoint_and_drops_the_frames_that_come_while_the_loop_is_busy(straight_road,
+                                                                                                 tmp_path):
+    """``mock_latency_s = 0.1``: a frame's telemetry and setpoint are 0.1 s after its capture (the vehicle has flown
+    on by its speed x 0.1 s), and at 15 fps every other frame comes while the loop is still busy."""
+    leads = {}
+    for latency in (0.0, 0.1):
+        out = tmp_path / f"lat{latency}"
+        out.mkdir()
+        r = flight(straight_road, out, duration_s=8.0, mock_latency_s=latency)
+        rec = read_record(out / "record.jsonl")
+        t = np.array([f["t_s"] for f in rec.frames])
+        if latency:
+            assert r.frames == 60 and np.allclose(np.diff(t), 2.0 / FPS)  # 120 frames, one in two processed
+            assert r.sim_s == pytest.approx(8.0)
+        else:
+            assert r.frames == 120
+        # how far the vehicle has flown since the first (hovering) frame: by its telemetry, and truly at the capture
+        # (distances, so the placement's rotation and offset drop out); the difference is the time lead x speed
+        tel = np.array([[f["telemetry"]["north_m"], f["telemetry"]["east_m"]] for f in rec.frames])
+        truth = np.array([f["truth"]["vehicle_ne_m"] for f in rec.frames])
+        speed = np.array([f["truth"]["vehicle_speed_m_s"] for f in rec.frames])
+        assert speed[0] < 0.05
+        moving = speed > 3.0
+        flown_tel = np.linalg.norm(tel - tel[0], axis=1)[moving]
+        flown_truth = np.linalg.norm(truth - truth[0], axis=1)[moving]
+        leads[latency] = float(np.median((flown_tel - flown_truth) / speed[moving]))
+    assert leads[0.1] - leads[0.0] == pytest.approx(0.1, abs=0.03), leads
+
+
+def test_the_scenario_is_anchored_on_the_vehicles_pose_after_take_off(straight_road) -> None:
+    """A vehicle that took off 5 m north, 3 m west of home facing 353 deg (ArduPilot SITL's home heading) starts the
+    flight at the scenario's start point, facing the scenario's heading: the target is ahead, as with the mock."""
+    import math
+
+    from sim_replay.flights.closed_loop import _Placement
+
+    placement = _Placement(straight_road)
+    start = np.array(placement.to_world(0.0, 0.0))
+    heading = placement.yaw0
+    yaw = math.radians(-7.0)
+    placement.anchor(5.0, -3.0, yaw)
+    assert np.allclose(placement.to_world(5.0, -3.0), start)
+    ahead = placement.to_world(5.0 + 10.0 * math.cos(yaw), -3.0 + 10.0 * math.sin(yaw))  # 10 m along the nose
+    assert np.allclose(ahead, start + 10.0 * np.array([math.cos(heading), math.sin(heading)]))
+    assert yaw + placement.yaw0 == pytest.approx(heading)  # the camera's world yaw

@@ -74,6 +74,10 @@ def test_replay_of_a_record_with_the_same_and_other_gains(tmp_path, capsys):
     (["replay", "--record", "/nonexistent/record.jsonl"], "flight record not found"),
     (["replay", "--checkpoint", "/nonexistent/ck.pth"], "checkpoint not found"),
     (["replay", "--duration", "-3"], "--duration"),
+    (["replay", "--mock-latency", "fast"], "--mock-latency 'fast': give 'real' or a latency in milliseconds"),
+    (["replay", "--mock-latency", "900"], "--mock-latency '900': milliseconds must be 0..500"),
+    (["replay", "--connect", "udpout:127.0.0.1:14550", "--mock-latency", "real"], "mocked autopilot only"),
+    (["replay", "--record", "/nonexistent/record.jsonl", "--mock-latency", "50"], "--mock-latency apply to a"),
 ])
 @pytest.mark.slow
 def test_replay_bad_input_is_a_clear_error(argv, message, capsys, tmp_path):
