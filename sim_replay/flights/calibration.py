@@ -15,7 +15,8 @@ a vehicle standing on the ground, in real time, and measures (units in the names
 
 :func:`compare` puts two measurements side by side with a tolerance per quantity; :func:`mock_dynamics_from`
 turns a real autopilot's measurement into the mock's :class:`~sim_replay.mock_autopilot.DynamicsConfig` values
-and the framing guard's ``velocity_response_s`` / ``drag_per_s``. ``sglafollow calibrate-mock`` runs it all.
+and the framing guard's ``velocity_response_s`` / ``drag_per_s`` and the follow loop's
+``target_accel_feedforward_s``. ``sglafollow calibrate-mock`` runs it all.
 """
 from __future__ import annotations
 
@@ -131,11 +132,13 @@ def compare(mock: Measurement, real: Measurement) -> list[ComparisonRow]:
 
 
 def mock_dynamics_from(real: Measurement) -> dict[str, float]:
-    """The mock's dynamics keys and the framing guard's keys that reproduce ``real`` (only those measured)."""
+    """The mock's dynamics keys that reproduce ``real``, and the control keys that match it (the framing guard's
+    model, the target-acceleration lead: the vehicle's velocity response); only those measured."""
     out: dict[str, float] = {}
     if real.velocity_rise_s is not None:
         out["dynamics.velocity_time_constant_s"] = round(real.velocity_rise_s, 2)
         out["framing.velocity_response_s"] = round(real.velocity_rise_s, 2)
+        out["follow.target_accel_feedforward_s"] = round(real.velocity_rise_s, 2)
     if real.drag_per_s is not None:
         out["dynamics.drag_per_s"] = round(real.drag_per_s, 3)
         out["framing.drag_per_s"] = round(real.drag_per_s, 3)

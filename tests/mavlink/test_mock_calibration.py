@@ -32,6 +32,7 @@ def test_suggested_keys_reproduce_the_measured_drag() -> None:
     keys = mock_dynamics_from(real)
     assert keys["dynamics.drag_per_s"] == pytest.approx(9.80665 * math.tan(math.radians(11.64)) / 5.0, abs=1e-3)
     assert keys["framing.velocity_response_s"] == 1.66
+    assert keys["follow.target_accel_feedforward_s"] == 1.66  # the lead: the vehicle's velocity response
     assert set(CALIBRATED_DYNAMICS) == {"ardupilot", "px4"}
     assert calibrated_dynamics("px4").drag_per_s == CALIBRATED_DYNAMICS["px4"]["drag_per_s"]
 
