@@ -262,11 +262,12 @@ class FollowConfig:
         "the feed-forward terms.", gt=0.0, le=10.0,
     )
     target_accel_feedforward_s: float = param(
-        1.3, "s", "Lead on the target-velocity feed-forward: the target's estimated ground acceleration times this "
-        "is added to it (with the same share, target_velocity_feedforward), so the vehicle, whose flown speed lags "
-        "its command, starts to speed up or brake with the target instead of after it; the lead is at most the "
-        "estimated target speed (a braking target is never led into reversing). About the autopilot's velocity "
-        "response time (`sglafollow calibrate-mock`: ArduPilot 1.3 s, PX4 0.9 s). 0 = off; ground_plane only.",
+        1.3, "s", "Lead on the target-velocity feed-forward: the tangential part of the target's estimated ground "
+        "acceleration (along its velocity: speeding up or braking, not turning) times this is added to it (with the "
+        "same share, target_velocity_feedforward), so the vehicle, whose flown speed lags its command, speeds up or "
+        "brakes with the target instead of after it; the lead is at most the estimated target speed (a braking "
+        "target is never led into reversing). About the autopilot's velocity response time (`sglafollow "
+        "calibrate-mock`: ArduPilot 1.3 s, PX4 0.9 s). 0 = off; ground_plane only.",
         ge=0.0, le=5.0,
     )
     target_accel_tau_s: float = param(

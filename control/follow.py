@@ -34,7 +34,7 @@ from control.controllers import (
 )
 from control.framing import FramingBound, FramingHeight, framing_bound
 from control.limits import SafetyLimits
-from control.motion_estimates import SpeedRatio, TargetMotion, TargetMotionEstimate, VehicleMotion
+from control.motion_estimates import SpeedRatio, TargetMotion, TargetMotionEstimate, VehicleMotion, speed_lead_m_s
 from control.search import YawSearch
 from control.setpoint_shaping import JerkLimiter, LineOfSightFilter
 from control.soft_start import EngageBlend, SoftStart
@@ -417,17 +417,10 @@ class Follower:
         ), geometry
 
     def _led_acceleration(self, motion: TargetMotionEstimate) -> tuple[float, float]:
-        """The speed (m/s, forward and right) the target-velocity feed-forward leads by:
-        ``follow.target_accel_feedforward_s`` x the target's estimated ground acceleration (m/s^2), no larger than
-        the estimated target speed (so the led velocity is between 0 and twice the estimate: a braking target is
-        never led into reversing, and the estimate's noise around a standing target is not amplified)."""
-        lead = self.config.follow.target_accel_feedforward_s
-        af, ar = motion.acceleration_body_m_s2
-        lf, lr = lead * af, lead * ar
-        size, speed = math.hypot(lf, lr), math.hypot(*motion.velocity_body_m_s)
-        if size > speed:
-            lf, lr = (lf * speed / size, lr * speed / size) if size > 0.0 else (0.0, 0.0)
-        return lf, lr
+        """The speed (m/s, forward and right) the target-velocity feed-forward leads by
+        (:func:`control.motion_estimates.speed_lead_m_s` with ``follow.target_accel_feedforward_s``)."""
+        return speed_lead_m_s(motion.velocity_body_m_s, motion.acceleration_body_m_s2,
+                              self.config.follow.target_accel_feedforward_s)
 
     def _gimbal_mode(self) -> str:
         """The gimbal command kind the controllers produce: ``none`` with a fixed camera or no gimbal axis."""

@@ -10,7 +10,8 @@ taken over the time since the position last changed (at most :data:`MAX_SAMPLE_G
 body axes) and the vehicle's position: ``p_target = p_vehicle + R(yaw) (forward, right)``, differentiated and
 low-passed with time constant ``tau_s``; its acceleration, the derivative of that low-passed velocity low-passed
 again with ``accel_tau_s`` (zero until the velocity estimate has settled, :data:`ACCEL_WARM_UP_TAUS` x ``tau_s``
-after a reset, so the velocity estimate's own rise from zero is not read as an acceleration); and the line-of-sight rate ``d/dt atan2(offset_e, offset_n)`` (rad/s)
+after a reset, so the velocity estimate's own rise from zero is not read as an acceleration); and the
+line-of-sight rate ``d/dt atan2(offset_e, offset_n)`` (rad/s)
 that the target's motion relative to the vehicle causes (what the yaw loop must turn at to keep the bearing).
 """
 from __future__ import annotations
@@ -144,6 +145,23 @@ class TargetMotion:
             los_rate = 0.0
         return TargetMotionEstimate((vn, ve), (vn * c + ve * s, -vn * s + ve * c), los_rate,
                                     (an * c + ae * s, -an * s + ae * c))
+
+
+def speed_lead_m_s(velocity_m_s: tuple[float, float], acceleration_m_s2: tuple[float, float],
+                   lead_s: float) -> tuple[float, float]:
+    """The velocity (m/s, the same axes as the inputs) a target-velocity feed-forward leads by: ``lead_s`` (s) x the
+    target's *tangential* acceleration (m/s^2, its part along the velocity: speeding up or braking), no larger than
+    the target's speed. The normal part (the target turning) is not led: the velocity's direction changes, not its
+    size, and the yaw loop follows the turn; leading it would brake the vehicle at every corner. A target at rest
+    (no direction yet) is not led either."""
+    vx, vy = velocity_m_s
+    speed = math.hypot(vx, vy)
+    if lead_s <= 0.0 or speed < 1e-6:
+        return 0.0, 0.0
+    ux, uy = vx / speed, vy / speed
+    along = lead_s * (acceleration_m_s2[0] * ux + acceleration_m_s2[1] * uy)
+    along = max(-speed, min(speed, along))  # a braking target is not led into reversing
+    return along * ux, along * uy
 
 
 #: :class:`SpeedRatio`: the command must exceed this (m/s) for a sample, and change by at most

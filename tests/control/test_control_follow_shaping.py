@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from control.config import ControlConfig
-from control.motion_estimates import TargetMotion, VehicleMotion
+from control.motion_estimates import TargetMotion, VehicleMotion, speed_lead_m_s
 from control.setpoint_shaping import JerkLimiter, LineOfSightFilter
 from control.state_machine import FollowState
 from control.telemetry import VehicleTelemetry
@@ -101,6 +101,20 @@ def test_target_motion_estimates_the_targets_acceleration_after_a_warm_up() -> N
     assert est.update(8.0, None, None, VehicleTelemetry()) is None
     again = est.update(8.0 + dt, 20.0, 0.0, VehicleTelemetry())
     assert again is not None and again.acceleration_body_m_s2 == (0.0, 0.0)
+
+
+def test_the_speed_lead_is_the_tangential_acceleration_only_and_at_most_the_speed() -> None:
+    # speeding up straight ahead at 1.5 m/s^2 with a 1.3 s lead: 1.95 m/s more, along the velocity
+    assert speed_lead_m_s((3.0, 0.0), (1.5, 0.0), 1.3) == pytest.approx((1.95, 0.0))
+    # turning at constant speed (the acceleration normal to the velocity): no lead, the yaw loop follows the turn
+    assert speed_lead_m_s((0.0, 6.0), (-8.0, 0.0), 1.3) == pytest.approx((0.0, 0.0))
+    # a corner taken while braking: only the braking part along the velocity is led
+    lead = speed_lead_m_s((4.0, 4.0), (-2.0, 0.0), 1.0)  # along the unit velocity: -2 / sqrt(2)
+    assert lead == pytest.approx((-1.0, -1.0))
+    # braking hard at low speed: led to a stop, not into reversing; and nothing at rest or with no lead
+    assert speed_lead_m_s((1.0, 0.0), (-3.0, 0.0), 1.3) == pytest.approx((-1.0, 0.0))
+    assert speed_lead_m_s((0.0, 0.0), (2.0, 0.0), 1.3) == (0.0, 0.0)
+    assert speed_lead_m_s((3.0, 0.0), (2.0, 0.0), 0.0) == (0.0, 0.0)
 
 
 def _walking_config(**follow) -> ControlConfig:
