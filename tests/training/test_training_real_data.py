@@ -13,6 +13,7 @@ from skimage import data as skdata
 from app.cli import main
 from common.errors import UserError
 from tracker.checkpoint import save_checkpoint
+from tracker.interface import Tracker, TrackResult
 from tracker.losses import similarity_loss
 from tracker.models import build_sglatrack
 from tracker.training.augment import UAVAugmentConfig, augment_search, low_resolution, motion_blur, rotate
@@ -264,19 +265,26 @@ def _moving_patch_video(path, n=30):
     return truth
 
 
-def test_teacher_pseudo_labels_follow_real_motion_and_are_cached(tmp_path, request):
-    import cv2
+class _TemplateTracker(Tracker):
+    """A deterministic teacher for the test: normalised cross-correlation of the first frame's patch over each frame
+    (MIL, the real teacher's stand-in before, samples randomly and now and then lagged the patch: a flaky test)."""
 
+    name = "template"
+
+    def initialize(self, frame, box_xywh) -> None:
+        x, y, w, h = (int(round(v)) for v in box_xywh)
+        self.size = (w, h)
+        self.patch = frame[y:y + h, x:x + w].copy()
+
+    def track(self, frame, prior_box=None) -> TrackResult:
+        scores = cv2.matchTemplate(frame, self.patch, cv2.TM_CCOEFF_NORMED)
+        _, best, _, (x, y) = cv2.minMaxLoc(scores)
+        return TrackResult((float(x), float(y), float(self.size[0]), float(self.size[1])), max(0.0, float(best)))
+
+
+def test_teacher_pseudo_labels_follow_real_motion_and_are_cached(tmp_path):
     from sim_replay.training.data import teacher_sources, teacher_videos
-    from tracker.classical import OpenCVTracker
 
-    # MIL samples with OpenCV's global random generator: seed it, so the labels do not depend on what ran before
-    # in the session (a fresh-clone run that also flew the SITL tests drew a MIL track that lagged the patch)
-    # OpenCV's generator is per thread, and MIL may sample in OpenCV's worker threads: run it on this one
-    threads = cv2.getNumThreads()
-    cv2.setNumThreads(1)
-    request.addfinalizer(lambda: cv2.setNumThreads(threads))
-    cv2.setRNGSeed(7)
     clips = tmp_path / "clips"
     clips.mkdir()
     truth = _moving_patch_video(clips / "a.avi")
@@ -284,7 +292,7 @@ def test_teacher_pseudo_labels_follow_real_motion_and_are_cached(tmp_path, reque
 
     def make():
         calls.append(1)
-        return OpenCVTracker("mil")
+        return _TemplateTracker()
 
     srcs = teacher_sources(clips)
     assert srcs == [clips / "a.avi"]
