@@ -353,6 +353,7 @@ class Follower:
         self.last_target_motion = motion
         f = self.config.follow
         ff_speed, ff_yaw = (0.0, 0.0), 0.0
+        target_forward = None  # the approach limit's reference: the target's forward speed, led like the feed-forward
         # Feed-forward needs a metric ground offset: only the ground_plane estimate gives one (box_size's offset
         # scales with the slant range, whose rate is not the target's ground speed).
         ground_motion = motion if f.distance_source == "ground_plane" else None
@@ -361,8 +362,11 @@ class Follower:
         ratio = self.speed_ratio.update(t_s, self._last_forward_command_m_s, vehicle_forward_m_s)
         if ground_motion is not None:
             k = f.target_velocity_feedforward * scale / ratio
-            (tvf, tvr), (taf, tar) = ground_motion.velocity_body_m_s, self._led_acceleration(ground_motion)
-            ff_speed = (k * (tvf + taf), k * (tvr + tar))
+            tvf, tvr = ground_motion.velocity_body_m_s
+            lead_f, lead_r = speed_lead_m_s(ground_motion.velocity_body_m_s, ground_motion.acceleration_body_m_s2,
+                                            f.target_accel_feedforward_s)
+            ff_speed = (k * (tvf + lead_f), k * (tvr + lead_r))
+            target_forward = tvf + lead_f
             ff_yaw = self.config.yaw.target_motion_feedforward * scale * ground_motion.line_of_sight_rate_rad_s
         weight = self.engage_blend.weight(t_s)
         desired = None
@@ -381,9 +385,6 @@ class Follower:
             azimuth, elevation = self._gimbal_angles(geometry, telemetry, dt)
             gimbal = self.gimbal.update(azimuth, elevation, telemetry.gimbal_pitch_rad, telemetry.gimbal_yaw_rad, dt,
                                         blend_scale)
-        # the approach limit's reference: the target's forward speed, led like the feed-forward
-        target_forward = (ground_motion.velocity_body_m_s[0] + self._led_acceleration(ground_motion)[0]
-                          if ground_motion is not None else None)
         vx, vy = self.speed.update(geometry, dt, blend_scale, ff_speed, desired, target_forward, ratio)
         framing = self.fixed_camera and self.config.framing.enabled
         # the tilt budget of the target's box now (fixed camera), for the forward speed and the height offset
@@ -415,12 +416,6 @@ class Follower:
             CommandMode.FOLLOW, vx, vy, vz, yaw_rate, gimbal_mode,
             gimbal.pitch_rate_rad_s, gimbal.yaw_rate_rad_s, gimbal.pitch_rad, gimbal.yaw_rad, reason,
         ), geometry
-
-    def _led_acceleration(self, motion: TargetMotionEstimate) -> tuple[float, float]:
-        """The speed (m/s, forward and right) the target-velocity feed-forward leads by
-        (:func:`control.motion_estimates.speed_lead_m_s` with ``follow.target_accel_feedforward_s``)."""
-        return speed_lead_m_s(motion.velocity_body_m_s, motion.acceleration_body_m_s2,
-                              self.config.follow.target_accel_feedforward_s)
 
     def _gimbal_mode(self) -> str:
         """The gimbal command kind the controllers produce: ``none`` with a fixed camera or no gimbal axis."""

@@ -17,8 +17,8 @@ import dataclasses
 import logging
 import sys
 import time
-from typing import Optional
 from pathlib import Path
+from typing import Optional
 
 from app.commands.control_options import load_control_config, simulation_base_config
 from app.commands.number_options import (add_mock_latency_option, add_target_system_option, check_positive,
