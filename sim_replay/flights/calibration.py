@@ -8,6 +8,9 @@ a vehicle standing on the ground, in real time, and measures (units in the names
 3. a forward body-velocity step to ``step_speed_m_s``: 63 % rise time, steady speed, steady nose-down tilt (the
    airframe's drag: ``drag_per_s = g tan(tilt) / v``), peak tilt; then the step back to 0: time to stop, peak
    nose-up tilt;
+   then a forward velocity ramp at ``ramp_accel_m_s2`` up to ``step_speed_m_s``: how late the flown speed passes
+   half the ramp's speed (the lag a steadily accelerating target costs; a first-order autopilot lags by its rise
+   time, ArduPilot's jerk-limited path by about ``accel / jerk`` + its tracking lag, which one step cannot tell);
 4. a yaw-rate step to ``yaw_rate_deg_s``: 63 % rise time, steady rate;
 5. with a gimbal: a pitch angle step from the start angle: time to within 2 deg;
 6. setpoint loss at speed: time until the vehicle has stopped (< 0.5 m/s) after the last setpoint, and the mode
@@ -44,6 +47,7 @@ class CalibrationPlan:
     step_speed_m_s: float = 5.0
     step_hold_s: float = 10.0
     stop_hold_s: float = 6.0
+    ramp_accel_m_s2: float = 1.5
     yaw_rate_deg_s: float = 30.0
     yaw_hold_s: float = 4.0
     gimbal_start_deg: float = -45.0
@@ -66,6 +70,7 @@ class Measurement:
     peak_tilt_deg: Optional[float] = None
     stop_time_s: Optional[float] = None
     peak_brake_tilt_deg: Optional[float] = None
+    ramp_lag_s: Optional[float] = None
     yaw_rise_s: Optional[float] = None
     yaw_steady_deg_s: Optional[float] = None
     gimbal_step_s: Optional[float] = None
@@ -96,6 +101,7 @@ TOLERANCES: dict[str, tuple[float, float]] = {
     "peak_tilt_deg": (4.0, 0.2),
     "stop_time_s": (0.6, 0.25),
     "peak_brake_tilt_deg": (4.0, 0.2),
+    "ramp_lag_s": (0.2, 0.25),
     "yaw_rise_s": (0.2, 0.3),
     "yaw_steady_deg_s": (2.0, 0.0),
     "gimbal_step_s": (0.5, 0.3),
@@ -131,18 +137,95 @@ def compare(mock: Measurement, real: Measurement) -> list[ComparisonRow]:
     return rows
 
 
-def mock_dynamics_from(real: Measurement) -> dict[str, float]:
+@dataclass(frozen=True)
+class VelocityResponse:
+    """What a velocity model does on the calibration's forward steps (s): 63 % rise of the step, time to stop from
+    it, lag behind the ramp (see :func:`measure`)."""
+
+    rise_s: float
+    stop_s: float
+    ramp_lag_s: float
+
+
+def simulate_velocity_response(dynamics: dict[str, float], plan: CalibrationPlan = CalibrationPlan(),
+                               dt_s: float = 0.04) -> VelocityResponse:
+    """Fly the calibration's step, stop and ramp on the mock's multirotor model with ``dynamics``
+    (:class:`~sim_replay.mock_autopilot.config.DynamicsConfig` keys) and measure them as :func:`measure` does."""
+    from sim_replay.mock_autopilot.config import DynamicsConfig
+    from sim_replay.mock_autopilot.dynamics import MultirotorModel, VehicleState
+
+    model = MultirotorModel(DynamicsConfig(**dynamics), VehicleState(position_ned_m=[0.0, 0.0, -plan.height_m],
+                                                                      on_ground=False))
+
+    def fly(duration_s: float, command: Callable[[float], float]) -> list[tuple[float, float]]:
+        out, t = [], 0.0
+        while t < duration_s:
+            model.set_target((command(t), 0.0, 0.0), 0.0)
+            model.step(dt_s, True)
+            t += dt_s
+            out.append((t, model.state.velocity_ned_m_s[0]))
+        return out
+
+    step = fly(plan.step_hold_s, lambda t: plan.step_speed_m_s)
+    stop = fly(plan.stop_hold_s, lambda t: 0.0)
+    ramp_s = plan.step_speed_m_s / plan.ramp_accel_m_s2
+    ramp = fly(ramp_s + 3.0, lambda t: min(plan.ramp_accel_m_s2 * t, plan.step_speed_m_s))
+    rise = _rise_time(step, plan.step_speed_m_s)
+    stopped = next((t for t, v in stop if abs(v) < 0.5), None)
+    half = _rise_time(ramp, plan.step_speed_m_s, 0.5)
+    nan = math.nan
+    return VelocityResponse(rise if rise is not None else nan, stopped if stopped is not None else nan,
+                            half - 0.5 * ramp_s if half is not None else nan)
+
+
+def fit_velocity_model(real: Measurement, plan: CalibrationPlan = CalibrationPlan()) -> Optional[dict[str, float]]:
+    """The mock's horizontal velocity model (DynamicsConfig keys) closest to ``real``'s rise, stop and ramp lag:
+    the first-order model whose time constant is the rise time, or the best jerk-limited shaped model of a grid
+    (acceleration 1.5-4.5 m/s^2, jerk 2-10 m/s^3, tracking lag 0.05-0.45 s), whichever misses the three by less
+    (sum of squared relative errors). None when one of the three was not measured."""
+    wanted = (real.velocity_rise_s, real.stop_time_s, real.ramp_lag_s)
+    if any(w is None or not math.isfinite(w) or w <= 0.0 for w in wanted):
+        return None
+
+    def miss(dynamics: dict[str, float]) -> float:
+        got = simulate_velocity_response(dynamics, plan)
+        total = 0.0
+        for g, w in zip((got.rise_s, got.stop_s, got.ramp_lag_s), wanted):
+            total += ((g - w) / w) ** 2 if math.isfinite(g) else 1e6
+        return total
+
+    best = {"velocity_time_constant_s": round(float(real.velocity_rise_s), 2)}
+    best_miss = miss(best)
+    for accel in [1.5 + 0.25 * i for i in range(13)]:
+        for jerk in (2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0):
+            for tau in (0.05, 0.1, 0.2, 0.3, 0.45):
+                candidate = {"velocity_time_constant_s": tau, "max_horizontal_accel_m_s2": accel,
+                             "velocity_shaping_jerk_m_s3": jerk}
+                m = miss(candidate)
+                if m < best_miss:
+                    best, best_miss = candidate, m
+    return best
+
+
+def mock_dynamics_from(real: Measurement, plan: CalibrationPlan = CalibrationPlan()) -> dict[str, float]:
     """The mock's dynamics keys that reproduce ``real``, and the control keys that match it (the framing guard's
-    model, the target-acceleration lead: the vehicle's velocity response); only those measured."""
+    model: the step's rise time; the target-acceleration lead: the lag behind a ramp, or the rise time when the
+    ramp was not flown); only those measured. With the ramp, the velocity model is :func:`fit_velocity_model`'s."""
     out: dict[str, float] = {}
     if real.velocity_rise_s is not None:
         out["dynamics.velocity_time_constant_s"] = round(real.velocity_rise_s, 2)
         out["framing.velocity_response_s"] = round(real.velocity_rise_s, 2)
         out["follow.target_accel_feedforward_s"] = round(real.velocity_rise_s, 2)
+    if real.ramp_lag_s is not None and math.isfinite(real.ramp_lag_s):
+        out["follow.target_accel_feedforward_s"] = round(max(0.0, real.ramp_lag_s), 2)
+    fitted = fit_velocity_model(real, plan)
+    if fitted is not None:
+        for key, value in fitted.items():
+            out[f"dynamics.{key}"] = round(value, 3)
     if real.drag_per_s is not None:
         out["dynamics.drag_per_s"] = round(real.drag_per_s, 3)
         out["framing.drag_per_s"] = round(real.drag_per_s, 3)
-    if real.peak_tilt_deg is not None:
+    if real.peak_tilt_deg is not None and "dynamics.velocity_shaping_jerk_m_s3" not in out:
         out["dynamics.max_horizontal_accel_m_s2"] = round(GRAVITY_M_S2 * math.tan(math.radians(real.peak_tilt_deg)), 2)
     if real.yaw_rise_s is not None:
         out["dynamics.yaw_rate_time_constant_s"] = round(real.yaw_rise_s, 2)
@@ -253,6 +336,20 @@ def measure(link: AutopilotLink, plan: CalibrationPlan = CalibrationPlan(),
     stopped = [t for t, v in speed if math.isfinite(v) and abs(v) < 0.5]
     m.stop_time_s = stopped[0] if stopped else None
     m.peak_brake_tilt_deg = max((-v for _, v in tilt if math.isfinite(v)), default=None)
+
+    log("forward velocity ramp")
+    rate = plan.ramp_accel_m_s2
+    ramp_s = plan.step_speed_m_s / rate
+    speed.clear()
+    t0 = time.monotonic()
+    while (t := time.monotonic() - t0) < ramp_s + 3.0:
+        if not link.send_velocity_body(min(rate * t, plan.step_speed_m_s), 0.0, 0.0, 0.0):
+            raise LinkError(f"setpoint refused: {link.can_command.reason}")
+        speed.append((t, _forward_speed(link)))
+        time.sleep(SAMPLE_S)
+    half = _rise_time(speed, plan.step_speed_m_s, 0.5)
+    m.ramp_lag_s = half - 0.5 * ramp_s if half is not None else None
+    _hold(link, plan.stop_hold_s, 0.0, 0.0, lambda t: None)
 
     log("yaw-rate step")
     rate = math.radians(plan.yaw_rate_deg_s)

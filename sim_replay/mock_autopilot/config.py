@@ -28,7 +28,19 @@ DEFAULT_TELEMETRY_RATES_HZ: dict[str, float] = {
 
 @dataclass
 class DynamicsConfig:
-    """Multirotor model: first-order velocity tracking with time constant and acceleration limit."""
+    """Multirotor model of the horizontal velocity response, one of two kinds:
+
+    - first-order (``velocity_shaping_jerk_m_s3`` None): the velocity approaches the command with
+      ``velocity_time_constant_s`` (``braking_time_constant_s`` while slowing down), at most
+      ``max_horizontal_accel_m_s2``;
+    - shaped (``velocity_shaping_jerk_m_s3`` set), as ArduPilot's position controller flies a GUIDED velocity: a
+      kinematic path approaches the command with an acceleration limited to ``max_horizontal_accel_m_s2`` whose
+      rate of change is limited to the jerk; within ``accel / jerk`` seconds' worth of error the path approaches
+      linearly (time constant ``accel / jerk``), beyond it on a square-root (constant-deceleration) curve; the
+      airframe follows that path with a first-order lag of ``velocity_time_constant_s`` (the time it takes to tilt).
+      A slow velocity ramp is then flown about ``accel / jerk`` + ``velocity_time_constant_s`` late, while a large
+      step still takes about ``speed / accel``.
+    """
 
     velocity_time_constant_s: float = 0.5
     #: Time constant while the commanded horizontal speed is below the current one (s; ``None``: the same as
@@ -52,12 +64,17 @@ class DynamicsConfig:
     #: The horizontal speed the vehicle settles at, as a fraction of the commanded one (PX4 SIH flies 10-20 %
     #: below its command against its drag within the 10 s of a calibration step; 1 = exact tracking).
     steady_speed_ratio: float = 1.0
+    #: Jerk limit of the shaped model (m/s^3; None: the first-order model). ArduPilot: PSC_JERK_XY (default 5).
+    velocity_shaping_jerk_m_s3: float | None = None
 
 
 #: Dynamics that reproduce each autopilot's SITL build, measured by ``sglafollow calibrate-mock``
 #: (docs/mock_calibration.md): ArduPilot Copter 4.7 SITL (quad) and PX4 SITL with the SIH quadrotor.
 CALIBRATED_DYNAMICS: dict[str, dict[str, float]] = {
-    "ardupilot": {"velocity_time_constant_s": 1.3, "braking_time_constant_s": 0.8, "max_horizontal_accel_m_s2": 3.5,
+    # ArduPilot: the shaped model with its own defaults (WPNAV_ACCEL 2.5 m/s^2, PSC_JERK_XY 5 m/s^3) and 0.12 s of
+    # airframe lag: SITL 1.61 s rise, 2.27 s stop, 0.65 s behind a 1.5 m/s^2 ramp; this model 1.62, 2.32, 0.63.
+    # (The first-order model that matched the step, 1.3 s, lagged the ramp by 1.2 s.)
+    "ardupilot": {"velocity_time_constant_s": 0.12, "max_horizontal_accel_m_s2": 2.5, "velocity_shaping_jerk_m_s3": 5.0,
                   "drag_per_s": 0.40, "yaw_rate_time_constant_s": 0.3},
     "px4": {"velocity_time_constant_s": 0.9, "max_horizontal_accel_m_s2": 7.0, "drag_per_s": 0.98,
             "yaw_rate_time_constant_s": 0.45, "steady_speed_ratio": 0.88},

@@ -37,7 +37,8 @@ class VehicleState:
 
 
 class MultirotorModel:
-    """First-order velocity tracking with an acceleration limit, yaw-rate lag and ground contact.
+    """Horizontal velocity tracking (first-order or shaped, see :class:`DynamicsConfig`), first-order vertical
+    velocity and yaw-rate lags, and ground contact.
 
     ``step`` moves toward ``target_velocity_ned_m_s`` / ``target_yaw_rate_rad_s``; when ``armed`` is
     False the vehicle cannot leave the ground. Roll and pitch are the tilt that would produce the
@@ -49,6 +50,9 @@ class MultirotorModel:
         self.state = state or VehicleState()
         self.target_velocity_ned_m_s = [0.0, 0.0, 0.0]
         self.target_yaw_rate_rad_s = 0.0
+        #: The shaped model's kinematic path: horizontal velocity (m/s) and acceleration (m/s^2), north and east.
+        self.path_velocity_ne_m_s = [0.0, 0.0]
+        self.path_accel_ne_m_s2 = [0.0, 0.0]
 
     def set_target(self, velocity_ned_m_s: tuple[float, float, float], yaw_rate_rad_s: float) -> None:
         """Set the velocity (NED, m/s) and yaw rate (rad/s) to track; clamped to the airframe limits."""
@@ -76,16 +80,19 @@ class MultirotorModel:
         tv[1] *= c.steady_speed_ratio
         if not armed:
             tv = [0.0, 0.0, max(tv[2], 0.0)]
-        tau = c.velocity_time_constant_s
-        if c.braking_time_constant_s is not None and math.hypot(tv[0], tv[1]) < math.hypot(v[0], v[1]):
-            tau = c.braking_time_constant_s  # slowing down: autopilots brake at their own rate
-        tau = max(tau, dt)
         tau_v = max(c.vertical_velocity_time_constant_s, dt)
-        an, ae = ((tv[i] - v[i]) / tau for i in range(2))
+        if c.velocity_shaping_jerk_m_s3 is not None:
+            an, ae = self._shaped_accel(tv, dt, armed)
+        else:
+            tau = c.velocity_time_constant_s
+            if c.braking_time_constant_s is not None and math.hypot(tv[0], tv[1]) < math.hypot(v[0], v[1]):
+                tau = c.braking_time_constant_s  # slowing down: autopilots brake at their own rate
+            tau = max(tau, dt)
+            an, ae = ((tv[i] - v[i]) / tau for i in range(2))
+            ah = math.hypot(an, ae)
+            if ah > c.max_horizontal_accel_m_s2:
+                an, ae = an * c.max_horizontal_accel_m_s2 / ah, ae * c.max_horizontal_accel_m_s2 / ah
         ad = (tv[2] - v[2]) / tau_v
-        ah = math.hypot(an, ae)
-        if ah > c.max_horizontal_accel_m_s2:
-            an, ae = an * c.max_horizontal_accel_m_s2 / ah, ae * c.max_horizontal_accel_m_s2 / ah
         ad = _clamp(ad, -c.max_vertical_accel_m_s2, c.max_vertical_accel_m_s2)
         v[0] += an * dt
         v[1] += ae * dt
@@ -107,10 +114,41 @@ class MultirotorModel:
             v[0] = v[1] = 0.0
             s.yaw_rate_rad_s = 0.0
             an = ae = 0.0
+            self.path_velocity_ne_m_s = [0.0, 0.0]
+            self.path_accel_ne_m_s2 = [0.0, 0.0]
         # tilt = the thrust direction that gives the acceleration plus the drag at the current velocity
         fwd, right = ned_to_body_xy(an + c.drag_per_s * v[0], ae + c.drag_per_s * v[1], s.yaw_rad)
         s.pitch_rad = -math.atan2(fwd, GRAVITY_M_S2)
         s.roll_rad = math.atan2(right, GRAVITY_M_S2)
+
+
+    def _shaped_accel(self, target: list[float], dt: float, armed: bool) -> tuple[float, float]:
+        """Advance the shaped model's path toward the horizontal ``target`` (NED m/s) by ``dt`` s and return the
+        vehicle's acceleration (m/s^2, north, east) following it."""
+        c = self.cfg
+        a_max, jerk = c.max_horizontal_accel_m_s2, float(c.velocity_shaping_jerk_m_s3 or 0.0)
+        pv, pa = self.path_velocity_ne_m_s, self.path_accel_ne_m_s2
+        err = (target[0] - pv[0], target[1] - pv[1])
+        size = math.hypot(*err)
+        want = 0.0
+        if size > 1e-9 and jerk > 0.0 and a_max > 0.0:
+            gain = jerk / a_max  # 1/s: the linear region's time constant is a_max / jerk
+            linear = jerk / (gain * gain)  # m/s of error where the linear and square-root laws meet
+            want = size * gain if size <= linear else math.sqrt(2.0 * jerk * (size - linear / 2.0))
+            want = min(want, a_max, size / dt)  # never past the command within one step
+        wanted = (err[0] / size * want, err[1] / size * want) if size > 1e-9 else (0.0, 0.0)
+        change = (wanted[0] - pa[0], wanted[1] - pa[1])
+        step = math.hypot(*change)
+        if jerk > 0.0 and step > jerk * dt:
+            change = (change[0] * jerk * dt / step, change[1] * jerk * dt / step)
+        for i in range(2):
+            pa[i] += change[i]
+            pv[i] += pa[i] * dt
+        if not armed:
+            pv[0] = pv[1] = pa[0] = pa[1] = 0.0
+        tau = max(c.velocity_time_constant_s, dt)
+        v = self.state.velocity_ned_m_s
+        return (pv[0] - v[0]) / tau, (pv[1] - v[1]) / tau  # the airframe tilts into the path's acceleration late
 
 
 @dataclass

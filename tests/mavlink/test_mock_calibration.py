@@ -7,7 +7,8 @@ import math
 import pytest
 
 from app.commands.calibrate_mock import link_config
-from sim_replay.flights.calibration import CalibrationPlan, Measurement, compare, format_table, measure, mock_dynamics_from
+from sim_replay.flights.calibration import (CalibrationPlan, Measurement, compare, format_table, measure,
+                                            mock_dynamics_from, simulate_velocity_response)
 from sim_replay.flights.loopback import loopback_vehicle
 from sim_replay.mock_autopilot import GimbalModelConfig, MockConfig
 from sim_replay.mock_autopilot.config import CALIBRATED_DYNAMICS, calibrated_dynamics
@@ -42,13 +43,29 @@ def test_measure_recovers_the_mocks_own_dynamics() -> None:
     # The calibration flown over UDP against the mock whose dynamics are known: what it measures must be them.
     dyn = calibrated_dynamics("ardupilot")
     config = MockConfig(personality="ardupilot", speedup=1.0, gimbal=GimbalModelConfig(protocol="none"))
+    plan = CalibrationPlan(height_m=5.0, step_hold_s=7.0, stop_hold_s=4.0, yaw_hold_s=2.5, loss_watch_s=6.0)
     with loopback_vehicle(config, lambda url: link_config(url, 1)) as (_, link):
-        m = measure(link, CalibrationPlan(height_m=5.0, step_hold_s=7.0, stop_hold_s=4.0, yaw_hold_s=2.5,
-                                          loss_watch_s=6.0))
+        m = measure(link, plan)
     assert m.takeoff_disarmed_refused is True
     assert m.velocity_steady_m_s == pytest.approx(5.0, abs=0.3)
     assert m.drag_per_s == pytest.approx(dyn.drag_per_s, abs=0.06)
-    assert m.velocity_rise_s == pytest.approx(dyn.velocity_time_constant_s, rel=0.3)
+    model = simulate_velocity_response(CALIBRATED_DYNAMICS["ardupilot"], plan)
+    assert m.velocity_rise_s == pytest.approx(model.rise_s, rel=0.2)
+    assert m.stop_time_s == pytest.approx(model.stop_s, rel=0.25)
+    assert m.ramp_lag_s == pytest.approx(model.ramp_lag_s, abs=0.2)
+    assert m.ramp_lag_s < 0.6 * m.velocity_rise_s  # ArduPilot's shaped path: a ramp costs less than a step
     assert m.yaw_steady_deg_s == pytest.approx(30.0, abs=2.0)
     assert m.gimbal_step_s is None  # no gimbal
     assert m.loss_mode == "GUIDED" and m.loss_stop_s is not None  # GUID_TIMEOUT: stops, stays in GUIDED
+
+
+def test_suggested_keys_with_a_ramp_lead_by_the_ramp_lag_and_fit_the_shaped_model() -> None:
+    # ArduPilot SITL: a 5 m/s step rises in 1.67 s but a 1.5 m/s^2 ramp is flown only ~0.5 s late: the lead is the
+    # ramp's lag, and only a shaped (jerk-limited) model reproduces both.
+    real = Measurement(velocity_rise_s=1.67, stop_time_s=2.27, ramp_lag_s=0.5, velocity_steady_m_s=5.0,
+                       cruise_tilt_deg=11.6, peak_tilt_deg=20.8)
+    keys = mock_dynamics_from(real)
+    assert keys["follow.target_accel_feedforward_s"] == 0.5
+    assert keys["framing.velocity_response_s"] == 1.67
+    assert "dynamics.velocity_shaping_jerk_m_s3" in keys
+    assert keys["dynamics.max_horizontal_accel_m_s2"] < 4.0  # the path's limit, not the peak tilt's
