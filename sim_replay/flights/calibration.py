@@ -139,15 +139,19 @@ def compare(mock: Measurement, real: Measurement) -> list[ComparisonRow]:
 
 @dataclass(frozen=True)
 class VelocityResponse:
-    """What a velocity model does on the calibration's forward steps (s): 63 % rise of the step, time to stop from
-    it, lag behind the ramp (see :func:`measure`)."""
+    """What a velocity model does on the calibration's forward steps (see :func:`measure`): 63 % rise of the step
+    (s), its speed over the step's last 2 s (m/s), its peak nose-down tilt (deg), time to stop from it (s), the peak
+    nose-up tilt while stopping (deg), the lag behind the ramp (s)."""
 
     rise_s: float
+    steady_m_s: float
+    peak_tilt_deg: float
     stop_s: float
+    peak_brake_tilt_deg: float
     ramp_lag_s: float
 
 
-def simulate_velocity_response(dynamics: dict[str, float], plan: CalibrationPlan = CalibrationPlan(),
+def simulate_velocity_response(dynamics: dict[str, float | str], plan: CalibrationPlan = CalibrationPlan(),
                                dt_s: float = 0.04) -> VelocityResponse:
     """Fly the calibration's step, stop and ramp on the mock's multirotor model with ``dynamics``
     (:class:`~sim_replay.mock_autopilot.config.DynamicsConfig` keys) and measure them as :func:`measure` does."""
@@ -157,61 +161,89 @@ def simulate_velocity_response(dynamics: dict[str, float], plan: CalibrationPlan
     model = MultirotorModel(DynamicsConfig(**dynamics), VehicleState(position_ned_m=[0.0, 0.0, -plan.height_m],
                                                                       on_ground=False))
 
-    def fly(duration_s: float, command: Callable[[float], float]) -> list[tuple[float, float]]:
+    def fly(duration_s: float, command: Callable[[float], float]) -> list[tuple[float, float, float]]:
         out, t = [], 0.0
         while t < duration_s:
             model.set_target((command(t), 0.0, 0.0), 0.0)
             model.step(dt_s, True)
             t += dt_s
-            out.append((t, model.state.velocity_ned_m_s[0]))
+            out.append((t, model.state.velocity_ned_m_s[0], -math.degrees(model.state.pitch_rad)))
         return out
 
     step = fly(plan.step_hold_s, lambda t: plan.step_speed_m_s)
     stop = fly(plan.stop_hold_s, lambda t: 0.0)
+    fly(3.0, lambda t: 0.0)
     ramp_s = plan.step_speed_m_s / plan.ramp_accel_m_s2
     ramp = fly(ramp_s + 3.0, lambda t: min(plan.ramp_accel_m_s2 * t, plan.step_speed_m_s))
-    rise = _rise_time(step, plan.step_speed_m_s)
-    stopped = next((t for t, v in stop if abs(v) < 0.5), None)
-    half = _rise_time(ramp, plan.step_speed_m_s, 0.5)
     nan = math.nan
-    return VelocityResponse(rise if rise is not None else nan, stopped if stopped is not None else nan,
-                            half - 0.5 * ramp_s if half is not None else nan)
+    rise = _rise_time([(t, v) for t, v, _ in step], plan.step_speed_m_s)
+    steady = _tail_mean([(t, v) for t, v, _ in step], plan.step_hold_s - 2.0)
+    stopped = next((t for t, v, _ in stop if abs(v) < 0.5), None)
+    half = _rise_time([(t, v) for t, v, _ in ramp], plan.step_speed_m_s, 0.5)
+    return VelocityResponse(rise if rise is not None else nan, steady if steady is not None else nan,
+                            max(p for _, _, p in step), stopped if stopped is not None else nan,
+                            max(-p for _, _, p in stop), half - 0.5 * ramp_s if half is not None else nan)
 
 
-def fit_velocity_model(real: Measurement, plan: CalibrationPlan = CalibrationPlan()) -> Optional[dict[str, float]]:
-    """The mock's horizontal velocity model (DynamicsConfig keys) closest to ``real``'s rise, stop and ramp lag:
-    the first-order model whose time constant is the rise time, or the best jerk-limited shaped model of a grid
-    (acceleration 1.5-4.5 m/s^2, jerk 2-10 m/s^3, tracking lag 0.05-0.45 s), whichever misses the three by less
-    (sum of squared relative errors). None when one of the three was not measured."""
-    wanted = (real.velocity_rise_s, real.stop_time_s, real.ramp_lag_s)
-    if any(w is None or not math.isfinite(w) or w <= 0.0 for w in wanted):
+#: Weights of the quantities :func:`fit_velocity_model` matches (on relative errors): the times and the speed
+#: fully, the tilts (a consequence of the same model, measured less sharply) less.
+_FIT_WEIGHTS = {"rise_s": 1.0, "steady_m_s": 1.0, "stop_s": 1.0, "ramp_lag_s": 1.0, "peak_tilt_deg": 0.3,
+                "peak_brake_tilt_deg": 0.3}
+_MEASURED = {"rise_s": "velocity_rise_s", "steady_m_s": "velocity_steady_m_s", "stop_s": "stop_time_s",
+             "ramp_lag_s": "ramp_lag_s", "peak_tilt_deg": "peak_tilt_deg", "peak_brake_tilt_deg": "peak_brake_tilt_deg"}
+
+
+def fit_velocity_model(real: Measurement, plan: CalibrationPlan = CalibrationPlan()) -> Optional[dict[str, float | str]]:
+    """The mock's horizontal velocity model (DynamicsConfig keys) closest to ``real``: the first-order model (time
+    constant = the rise time, steady ratio = the steady speed's), or the best of two grids, ``shaped``
+    (acceleration 1.5-4.5 m/s^2, jerk 2-10 m/s^3, airframe lag 0.05-0.45 s) and ``pi`` (P 1.0-2.0 1/s, I 0.3-0.8
+    1/s^2, airframe lag 0.1-0.4 s, 45 deg tilt limit), all with the measured drag; the one with the least weighted
+    sum of squared relative errors over rise, steady speed, stop, ramp lag and the two peak tilts. None when the
+    rise, the stop or the ramp lag was not measured."""
+    required = (real.velocity_rise_s, real.stop_time_s, real.ramp_lag_s)
+    if any(w is None or not math.isfinite(w) or w <= 0.0 for w in required):
         return None
+    wanted = {k: getattr(real, name) for k, name in _MEASURED.items()}
+    wanted = {k: float(v) for k, v in wanted.items() if v is not None and math.isfinite(v) and abs(v) > 1e-6}
+    drag = real.drag_per_s if real.drag_per_s is not None and math.isfinite(real.drag_per_s) else 0.0
 
-    def miss(dynamics: dict[str, float]) -> float:
-        got = simulate_velocity_response(dynamics, plan)
+    def miss(dynamics: dict[str, float | str]) -> float:
+        got = simulate_velocity_response({**dynamics, "drag_per_s": drag}, plan)
         total = 0.0
-        for g, w in zip((got.rise_s, got.stop_s, got.ramp_lag_s), wanted):
-            total += ((g - w) / w) ** 2 if math.isfinite(g) else 1e6
+        for key, w in wanted.items():
+            g = getattr(got, key)
+            total += _FIT_WEIGHTS[key] * ((g - w) / w) ** 2 if math.isfinite(g) else 1e6
         return total
 
-    best = {"velocity_time_constant_s": round(float(real.velocity_rise_s), 2)}
-    best_miss = miss(best)
+    best: dict[str, float | str] = {"velocity_model": "first_order",
+                                    "velocity_time_constant_s": round(float(real.velocity_rise_s), 2)}
+    if real.velocity_steady_m_s is not None and math.isfinite(real.velocity_steady_m_s):
+        best["steady_speed_ratio"] = round(min(1.0, real.velocity_steady_m_s / plan.step_speed_m_s), 3)
+    candidates: list[dict[str, float | str]] = []
     for accel in [1.5 + 0.25 * i for i in range(13)]:
         for jerk in (2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0):
             for tau in (0.05, 0.1, 0.2, 0.3, 0.45):
-                candidate = {"velocity_time_constant_s": tau, "max_horizontal_accel_m_s2": accel,
-                             "velocity_shaping_jerk_m_s3": jerk}
-                m = miss(candidate)
-                if m < best_miss:
-                    best, best_miss = candidate, m
+                candidates.append({"velocity_model": "shaped", "velocity_time_constant_s": tau,
+                                   "max_horizontal_accel_m_s2": accel, "velocity_shaping_jerk_m_s3": jerk})
+    for kp in (1.0, 1.2, 1.4, 1.6, 1.8, 2.0):
+        for ki in (0.3, 0.4, 0.5, 0.6, 0.8):
+            for tau in (0.1, 0.2, 0.3, 0.4):
+                candidates.append({"velocity_model": "pi", "velocity_time_constant_s": tau,
+                                   "max_horizontal_accel_m_s2": round(GRAVITY_M_S2, 2),
+                                   "velocity_p_gain_per_s": kp, "velocity_i_gain_per_s2": ki})
+    best_miss = miss(best)
+    for candidate in candidates:
+        m = miss(candidate)
+        if m < best_miss:
+            best, best_miss = candidate, m
     return best
 
 
-def mock_dynamics_from(real: Measurement, plan: CalibrationPlan = CalibrationPlan()) -> dict[str, float]:
+def mock_dynamics_from(real: Measurement, plan: CalibrationPlan = CalibrationPlan()) -> dict[str, float | str]:
     """The mock's dynamics keys that reproduce ``real``, and the control keys that match it (the framing guard's
     model: the step's rise time; the target-acceleration lead: the lag behind a ramp, or the rise time when the
     ramp was not flown); only those measured. With the ramp, the velocity model is :func:`fit_velocity_model`'s."""
-    out: dict[str, float] = {}
+    out: dict[str, float | str] = {}
     if real.velocity_rise_s is not None:
         out["dynamics.velocity_time_constant_s"] = round(real.velocity_rise_s, 2)
         out["framing.velocity_response_s"] = round(real.velocity_rise_s, 2)
@@ -221,11 +253,11 @@ def mock_dynamics_from(real: Measurement, plan: CalibrationPlan = CalibrationPla
     fitted = fit_velocity_model(real, plan)
     if fitted is not None:
         for key, value in fitted.items():
-            out[f"dynamics.{key}"] = round(value, 3)
+            out[f"dynamics.{key}"] = round(value, 3) if isinstance(value, float) else value
     if real.drag_per_s is not None:
         out["dynamics.drag_per_s"] = round(real.drag_per_s, 3)
         out["framing.drag_per_s"] = round(real.drag_per_s, 3)
-    if real.peak_tilt_deg is not None and "dynamics.velocity_shaping_jerk_m_s3" not in out:
+    if real.peak_tilt_deg is not None and out.get("dynamics.velocity_model", "first_order") == "first_order":
         out["dynamics.max_horizontal_accel_m_s2"] = round(GRAVITY_M_S2 * math.tan(math.radians(real.peak_tilt_deg)), 2)
     if real.yaw_rise_s is not None:
         out["dynamics.yaw_rate_time_constant_s"] = round(real.yaw_rise_s, 2)

@@ -26,25 +26,35 @@ DEFAULT_TELEMETRY_RATES_HZ: dict[str, float] = {
 }
 
 
+#: The horizontal velocity models of :class:`DynamicsConfig`.
+VELOCITY_MODELS = ("first_order", "shaped", "pi")
+
+
 @dataclass
 class DynamicsConfig:
-    """Multirotor model of the horizontal velocity response, one of two kinds:
+    """Multirotor model. The horizontal velocity response (``velocity_model``) is one of:
 
-    - first-order (``velocity_shaping_jerk_m_s3`` None): the velocity approaches the command with
+    - ``first_order``: the velocity approaches ``steady_speed_ratio`` x the command with
       ``velocity_time_constant_s`` (``braking_time_constant_s`` while slowing down), at most
-      ``max_horizontal_accel_m_s2``;
-    - shaped (``velocity_shaping_jerk_m_s3`` set), as ArduPilot's position controller flies a GUIDED velocity: a
-      kinematic path approaches the command with an acceleration limited to ``max_horizontal_accel_m_s2`` whose
-      rate of change is limited to the jerk; within ``accel / jerk`` seconds' worth of error the path approaches
-      linearly (time constant ``accel / jerk``), beyond it on a square-root (constant-deceleration) curve; the
-      airframe follows that path with a first-order lag of ``velocity_time_constant_s`` (the time it takes to tilt).
-      A slow velocity ramp is then flown about ``accel / jerk`` + ``velocity_time_constant_s`` late, while a large
-      step still takes about ``speed / accel``.
+      ``max_horizontal_accel_m_s2``; ``drag_per_s`` only sets the reported tilt.
+    - ``shaped``, as ArduPilot's position controller flies a GUIDED velocity: a kinematic path approaches the
+      command with an acceleration limited to ``max_horizontal_accel_m_s2`` whose rate of change is limited to
+      ``velocity_shaping_jerk_m_s3``; within ``accel^2 / jerk`` m/s of error the path approaches linearly (time
+      constant ``accel / jerk``), beyond it on a square-root (constant-deceleration) curve; the airframe follows
+      the path with a first-order lag of ``velocity_time_constant_s`` (the time it takes to tilt). A slow ramp is
+      then flown about ``accel / jerk`` + ``velocity_time_constant_s`` late, a large step takes about
+      ``speed / accel``.
+    - ``pi``, as PX4's offboard velocity control: a thrust acceleration ``P e + I integral(e)`` of the velocity
+      error ``e`` (``velocity_p_gain_per_s``, ``velocity_i_gain_per_s2``; PX4 MPC_XY_VEL_P_ACC, _I_ACC), at most
+      ``max_horizontal_accel_m_s2`` (the tilt limit), reached with the airframe lag ``velocity_time_constant_s``,
+      against the drag ``drag_per_s x v``. The drag makes the vehicle fly below its command until the integral
+      catches up, and the integral, wound up against the drag, makes it brake slowly.
     """
 
+    velocity_model: str = "first_order"
     velocity_time_constant_s: float = 0.5
     #: Time constant while the commanded horizontal speed is below the current one (s; ``None``: the same as
-    #: ``velocity_time_constant_s``): ArduPilot SITL brakes from 5 m/s to 0.5 m/s in 2.3 s, faster than it speeds up.
+    #: ``velocity_time_constant_s``; ``first_order`` only).
     braking_time_constant_s: float | None = None
     #: Time constant of the vertical velocity response (s): multirotors climb and stop climbing faster than they
     #: change horizontal speed (no tilt needed); ArduPilot SITL stops a take-off within 0.1 m of its height.
@@ -59,25 +69,39 @@ class DynamicsConfig:
     land_speed_m_s: float = 0.7
     default_takeoff_alt_m: float = 2.5
     #: Linear drag (1/s): at steady horizontal speed v the airframe holds a tilt of atan(drag_per_s * v / g)
-    #: against it (reported attitude only; the velocity response is the first-order model above).
+    #: against it (``pi``: it also slows the vehicle).
     drag_per_s: float = 0.0
-    #: The horizontal speed the vehicle settles at, as a fraction of the commanded one (PX4 SIH flies 10-20 %
-    #: below its command against its drag within the 10 s of a calibration step; 1 = exact tracking).
+    #: ``first_order``: the horizontal speed the vehicle settles at, as a fraction of the commanded one.
     steady_speed_ratio: float = 1.0
-    #: Jerk limit of the shaped model (m/s^3; None: the first-order model). ArduPilot: PSC_JERK_XY (default 5).
-    velocity_shaping_jerk_m_s3: float | None = None
+    #: ``shaped``: jerk limit of the path (m/s^3). ArduPilot: PSC_JERK_XY (default 5).
+    velocity_shaping_jerk_m_s3: float = 5.0
+    #: ``pi``: proportional gain, thrust acceleration per m/s of velocity error (1/s).
+    velocity_p_gain_per_s: float = 1.8
+    #: ``pi``: integral gain, thrust acceleration per m of integrated velocity error (1/s^2).
+    velocity_i_gain_per_s2: float = 0.4
+
+    def __post_init__(self) -> None:
+        if self.velocity_model not in VELOCITY_MODELS:
+            raise ValueError(f"dynamics.velocity_model {self.velocity_model!r}: choose one of "
+                             f"{', '.join(VELOCITY_MODELS)}")
+
 
 
 #: Dynamics that reproduce each autopilot's SITL build, measured by ``sglafollow calibrate-mock``
 #: (docs/mock_calibration.md): ArduPilot Copter 4.7 SITL (quad) and PX4 SITL with the SIH quadrotor.
-CALIBRATED_DYNAMICS: dict[str, dict[str, float]] = {
+CALIBRATED_DYNAMICS: dict[str, dict[str, float | str]] = {
     # ArduPilot: the shaped model with its own defaults (WPNAV_ACCEL 2.5 m/s^2, PSC_JERK_XY 5 m/s^3) and 0.12 s of
     # airframe lag: SITL 1.61 s rise, 2.27 s stop, 0.65 s behind a 1.5 m/s^2 ramp; this model 1.62, 2.32, 0.63.
     # (The first-order model that matched the step, 1.3 s, lagged the ramp by 1.2 s.)
-    "ardupilot": {"velocity_time_constant_s": 0.12, "max_horizontal_accel_m_s2": 2.5, "velocity_shaping_jerk_m_s3": 5.0,
+    "ardupilot": {"velocity_model": "shaped", "velocity_time_constant_s": 0.12, "max_horizontal_accel_m_s2": 2.5, "velocity_shaping_jerk_m_s3": 5.0,
                   "drag_per_s": 0.40, "yaw_rate_time_constant_s": 0.3},
-    "px4": {"velocity_time_constant_s": 0.9, "max_horizontal_accel_m_s2": 7.0, "drag_per_s": 0.98,
-            "yaw_rate_time_constant_s": 0.45, "steady_speed_ratio": 0.88},
+    # PX4 SIH: the PI velocity loop against drag (calibrate-mock's fit: P 1.6 1/s, I 0.5 1/s^2, 0.1 s airframe lag,
+    # 45 deg tilt limit): SITL 1.11 s rise, 4.46 m/s after 10 s at 5, 34 deg peak tilt, 4.9 s to stop, 16 deg
+    # braking tilt, 0.96 s behind the ramp; this model 0.88, 4.76, 35, 5.2, 13, 0.93. (The first-order model stopped
+    # in 2.0 s with 3 deg of braking tilt: it hid how long PX4 takes to stop.)
+    "px4": {"velocity_model": "pi", "velocity_time_constant_s": 0.1, "max_horizontal_accel_m_s2": 9.81,
+            "velocity_p_gain_per_s": 1.6, "velocity_i_gain_per_s2": 0.5, "drag_per_s": 0.94,
+            "yaw_rate_time_constant_s": 0.45},
 }
 
 

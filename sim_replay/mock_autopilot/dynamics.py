@@ -50,9 +50,12 @@ class MultirotorModel:
         self.state = state or VehicleState()
         self.target_velocity_ned_m_s = [0.0, 0.0, 0.0]
         self.target_yaw_rate_rad_s = 0.0
-        #: The shaped model's kinematic path: horizontal velocity (m/s) and acceleration (m/s^2), north and east.
+        #: ``shaped``: the kinematic path's horizontal velocity (m/s) and acceleration (m/s^2), north and east.
         self.path_velocity_ne_m_s = [0.0, 0.0]
         self.path_accel_ne_m_s2 = [0.0, 0.0]
+        #: ``pi``: the velocity error's integral term and the airframe's thrust acceleration (m/s^2, north, east).
+        self.integral_accel_ne_m_s2 = [0.0, 0.0]
+        self.thrust_accel_ne_m_s2 = [0.0, 0.0]
 
     def set_target(self, velocity_ned_m_s: tuple[float, float, float], yaw_rate_rad_s: float) -> None:
         """Set the velocity (NED, m/s) and yaw rate (rad/s) to track; clamped to the airframe limits."""
@@ -76,13 +79,16 @@ class MultirotorModel:
         s, c = self.state, self.cfg
         v = s.velocity_ned_m_s
         tv = list(self.target_velocity_ned_m_s)
-        tv[0] *= c.steady_speed_ratio
-        tv[1] *= c.steady_speed_ratio
+        if c.velocity_model == "first_order":
+            tv[0] *= c.steady_speed_ratio
+            tv[1] *= c.steady_speed_ratio
         if not armed:
             tv = [0.0, 0.0, max(tv[2], 0.0)]
         tau_v = max(c.vertical_velocity_time_constant_s, dt)
-        if c.velocity_shaping_jerk_m_s3 is not None:
+        if c.velocity_model == "shaped":
             an, ae = self._shaped_accel(tv, dt, armed)
+        elif c.velocity_model == "pi":
+            an, ae = self._pi_accel(tv, dt, armed)
         else:
             tau = c.velocity_time_constant_s
             if c.braking_time_constant_s is not None and math.hypot(tv[0], tv[1]) < math.hypot(v[0], v[1]):
@@ -116,6 +122,8 @@ class MultirotorModel:
             an = ae = 0.0
             self.path_velocity_ne_m_s = [0.0, 0.0]
             self.path_accel_ne_m_s2 = [0.0, 0.0]
+            self.integral_accel_ne_m_s2 = [0.0, 0.0]
+            self.thrust_accel_ne_m_s2 = [0.0, 0.0]
         # tilt = the thrust direction that gives the acceleration plus the drag at the current velocity
         fwd, right = ned_to_body_xy(an + c.drag_per_s * v[0], ae + c.drag_per_s * v[1], s.yaw_rad)
         s.pitch_rad = -math.atan2(fwd, GRAVITY_M_S2)
@@ -126,7 +134,7 @@ class MultirotorModel:
         """Advance the shaped model's path toward the horizontal ``target`` (NED m/s) by ``dt`` s and return the
         vehicle's acceleration (m/s^2, north, east) following it."""
         c = self.cfg
-        a_max, jerk = c.max_horizontal_accel_m_s2, float(c.velocity_shaping_jerk_m_s3 or 0.0)
+        a_max, jerk = c.max_horizontal_accel_m_s2, c.velocity_shaping_jerk_m_s3
         pv, pa = self.path_velocity_ne_m_s, self.path_accel_ne_m_s2
         err = (target[0] - pv[0], target[1] - pv[1])
         size = math.hypot(*err)
@@ -149,6 +157,29 @@ class MultirotorModel:
         tau = max(c.velocity_time_constant_s, dt)
         v = self.state.velocity_ned_m_s
         return (pv[0] - v[0]) / tau, (pv[1] - v[1]) / tau  # the airframe tilts into the path's acceleration late
+
+
+    def _pi_accel(self, target: list[float], dt: float, armed: bool) -> tuple[float, float]:
+        """Advance the ``pi`` model's velocity loop toward the horizontal ``target`` (NED m/s) by ``dt`` s and
+        return the vehicle's acceleration (m/s^2, north, east): thrust less drag."""
+        c = self.cfg
+        v = self.state.velocity_ned_m_s
+        integral, thrust = self.integral_accel_ne_m_s2, self.thrust_accel_ne_m_s2
+        if not armed:
+            integral[0] = integral[1] = thrust[0] = thrust[1] = 0.0
+            return 0.0, 0.0
+        err = (target[0] - v[0], target[1] - v[1])
+        want = [c.velocity_p_gain_per_s * err[i] + integral[i] for i in range(2)]
+        size = math.hypot(*want)
+        if size > c.max_horizontal_accel_m_s2:  # the tilt limit; the integral stops growing against it
+            want = [w * c.max_horizontal_accel_m_s2 / size for w in want]
+        else:
+            for i in range(2):
+                integral[i] += c.velocity_i_gain_per_s2 * err[i] * dt
+        tau = max(c.velocity_time_constant_s, dt)
+        for i in range(2):
+            thrust[i] += (want[i] - thrust[i]) * dt / tau
+        return thrust[0] - c.drag_per_s * v[0], thrust[1] - c.drag_per_s * v[1]
 
 
 @dataclass

@@ -11,7 +11,7 @@ from sim_replay.flights.calibration import (CalibrationPlan, Measurement, fit_ve
 from sim_replay.mock_autopilot.config import DynamicsConfig
 from sim_replay.mock_autopilot.dynamics import MultirotorModel, VehicleState
 
-SHAPED = {"velocity_time_constant_s": 0.15, "max_horizontal_accel_m_s2": 2.5, "velocity_shaping_jerk_m_s3": 5.0}
+SHAPED = {"velocity_model": "shaped", "velocity_time_constant_s": 0.15, "max_horizontal_accel_m_s2": 2.5, "velocity_shaping_jerk_m_s3": 5.0}
 
 
 def _fly(dynamics: dict, command, duration_s: float, dt: float = 0.01) -> list[tuple[float, float, float]]:
@@ -59,24 +59,55 @@ def test_shaped_model_settles_on_the_command_without_overshoot() -> None:
     assert samples[-1][1] == pytest.approx(4.0, abs=0.02)
 
 
-@pytest.mark.parametrize("truth", [SHAPED, {"velocity_time_constant_s": 0.05, "max_horizontal_accel_m_s2": 3.5,
-                                            "velocity_shaping_jerk_m_s3": 8.0}])
-def test_fit_recovers_a_shaped_model_from_its_response(truth: dict) -> None:
+PI = {"velocity_model": "pi", "velocity_time_constant_s": 0.1, "max_horizontal_accel_m_s2": 9.81,
+      "velocity_p_gain_per_s": 1.6, "velocity_i_gain_per_s2": 0.5, "drag_per_s": 0.94}
+
+
+def _measured(response, drag_per_s: float = 0.0) -> Measurement:
+    """The calibration measurement a vehicle with ``response`` gives (cruise tilt from its drag)."""
+    tilt = math.degrees(math.atan(drag_per_s * response.steady_m_s / 9.80665))
+    return Measurement(velocity_rise_s=response.rise_s, velocity_steady_m_s=response.steady_m_s,
+                       cruise_tilt_deg=tilt, peak_tilt_deg=response.peak_tilt_deg, stop_time_s=response.stop_s,
+                       peak_brake_tilt_deg=response.peak_brake_tilt_deg, ramp_lag_s=response.ramp_lag_s)
+
+
+def test_pi_model_flies_below_its_command_against_drag_and_brakes_slowly() -> None:
+    # PX4 SIH's signature: a drag the integral only slowly makes up (4.46 m/s after 10 s at 5 m/s) and, once the
+    # integral has wound up against that drag, a slow stop (4.9 s from 5 m/s) that a first-order model cannot show.
+    pi = simulate_velocity_response(PI)
+    assert 4.3 < pi.steady_m_s < 4.95
+    assert 4.0 < pi.stop_s < 6.5
+    first = simulate_velocity_response({"velocity_time_constant_s": pi.rise_s, "max_horizontal_accel_m_s2": 9.81,
+                                        "drag_per_s": 0.94})
+    assert first.stop_s < 0.6 * pi.stop_s
+    long = _fly(PI, lambda t: 5.0, 40.0)
+    assert long[-1][1] == pytest.approx(5.0, abs=0.05)  # the integral catches up in the end
+
+
+@pytest.mark.parametrize("truth", [SHAPED, {"velocity_model": "shaped", "velocity_time_constant_s": 0.05,
+                                            "max_horizontal_accel_m_s2": 3.5, "velocity_shaping_jerk_m_s3": 8.0}, PI])
+def test_fit_recovers_a_model_from_its_response(truth: dict) -> None:
+    drag = float(truth.get("drag_per_s", 0.0))
     got = simulate_velocity_response(truth)
-    fitted = fit_velocity_model(Measurement(velocity_rise_s=got.rise_s, stop_time_s=got.stop_s,
-                                            ramp_lag_s=got.ramp_lag_s))
-    assert fitted is not None and "velocity_shaping_jerk_m_s3" in fitted
-    again = simulate_velocity_response(fitted)
-    for a, b in ((again.rise_s, got.rise_s), (again.stop_s, got.stop_s), (again.ramp_lag_s, got.ramp_lag_s)):
+    fitted = fit_velocity_model(_measured(got, drag))
+    assert fitted is not None and fitted["velocity_model"] == truth["velocity_model"]
+    again = simulate_velocity_response({**fitted, "drag_per_s": drag})
+    for a, b in ((again.rise_s, got.rise_s), (again.stop_s, got.stop_s), (again.ramp_lag_s, got.ramp_lag_s),
+                 (again.steady_m_s, got.steady_m_s)):
         assert a == pytest.approx(b, rel=0.08, abs=0.05)
 
 
 def test_fit_keeps_the_first_order_model_when_the_ramp_lags_by_the_rise_time() -> None:
     truth = {"velocity_time_constant_s": 0.9, "max_horizontal_accel_m_s2": 7.0}
     got = simulate_velocity_response(truth)
-    fitted = fit_velocity_model(Measurement(velocity_rise_s=got.rise_s, stop_time_s=got.stop_s,
-                                            ramp_lag_s=got.ramp_lag_s))
-    assert fitted == {"velocity_time_constant_s": round(got.rise_s, 2)}
+    fitted = fit_velocity_model(_measured(got))
+    assert fitted == {"velocity_model": "first_order", "velocity_time_constant_s": round(got.rise_s, 2),
+                      "steady_speed_ratio": round(min(1.0, got.steady_m_s / 5.0), 3)}
+
+
+def test_unknown_velocity_model_is_refused_by_name() -> None:
+    with pytest.raises(ValueError, match="velocity_model 'second_order'"):
+        DynamicsConfig(velocity_model="second_order")
 
 
 def test_fit_needs_all_three_measurements() -> None:

@@ -42,7 +42,8 @@ def test_vehicle_follows_the_car(straight_road, tmp_path, personality):
 
 @pytest.mark.slow
 def test_link_cut_stops_the_app_and_the_vehicle_brakes(straight_road, tmp_path):
-    r = flight(straight_road, tmp_path, duration_s=14.0, link_cut_at_s=7.0)
+    # 16 s: GUID_TIMEOUT after the cut, then ArduPilot's 2.5 m/s^2 braking path from the car's 6 m/s or more
+    r = flight(straight_road, tmp_path, duration_s=16.0, link_cut_at_s=7.0)
     cut = int(7.0 * FPS)
     assert r.states[cut - 1] == "following"
     aborted = _first(r.states, {"aborted"}, cut)
