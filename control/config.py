@@ -266,8 +266,9 @@ class FollowConfig:
         "acceleration (along its velocity: speeding up or braking, not turning) times this is added to it (with the "
         "same share, target_velocity_feedforward), so the vehicle, whose flown speed lags its command, speeds up or "
         "brakes with the target instead of after it; the lead is at most the estimated target speed (a braking "
-        "target is never led into reversing). About the autopilot's velocity response time (`sglafollow "
-        "calibrate-mock`: ArduPilot 1.3 s, PX4 0.9 s). 0 = off; ground_plane only.",
+        "target is never led into reversing). About how late the autopilot flies a velocity ramp plus "
+        "target_velocity_tau_s, the estimate's own lag (`sglafollow calibrate-mock`: ArduPilot 0.65 + 0.5 s, PX4 "
+        "SIH 1.0 + 0.5 s; 1.3 s serves both). 0 = off; ground_plane only.",
         ge=0.0, le=5.0,
     )
     target_accel_tau_s: float = param(

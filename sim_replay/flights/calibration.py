@@ -239,17 +239,26 @@ def fit_velocity_model(real: Measurement, plan: CalibrationPlan = CalibrationPla
     return best
 
 
-def mock_dynamics_from(real: Measurement, plan: CalibrationPlan = CalibrationPlan()) -> dict[str, float | str]:
-    """The mock's dynamics keys that reproduce ``real``, and the control keys that match it (the framing guard's
-    model: the step's rise time; the target-acceleration lead: the lag behind a ramp, or the rise time when the
-    ramp was not flown); only those measured. With the ramp, the velocity model is :func:`fit_velocity_model`'s."""
+def mock_dynamics_from(real: Measurement, plan: CalibrationPlan = CalibrationPlan(),
+                       velocity_estimate_lag_s: Optional[float] = None) -> dict[str, float | str]:
+    """The mock's dynamics keys that reproduce ``real``, and the control keys that match it; only those measured.
+
+    - the framing guard's model: the step's rise time;
+    - the target-acceleration lead (``follow.target_accel_feedforward_s``): how late the vehicle flies a ramp (the
+      ramp's lag; the rise time when the ramp was not flown) plus ``velocity_estimate_lag_s``, how late the follow
+      loop's estimate of the target's velocity is (its ``follow.target_velocity_tau_s``; None: the default's);
+    - with the ramp, the velocity model :func:`fit_velocity_model` finds.
+    """
+    if velocity_estimate_lag_s is None:
+        from control.config import FollowConfig
+        velocity_estimate_lag_s = FollowConfig().target_velocity_tau_s
     out: dict[str, float | str] = {}
     if real.velocity_rise_s is not None:
         out["dynamics.velocity_time_constant_s"] = round(real.velocity_rise_s, 2)
         out["framing.velocity_response_s"] = round(real.velocity_rise_s, 2)
-        out["follow.target_accel_feedforward_s"] = round(real.velocity_rise_s, 2)
+        out["follow.target_accel_feedforward_s"] = round(real.velocity_rise_s + velocity_estimate_lag_s, 2)
     if real.ramp_lag_s is not None and math.isfinite(real.ramp_lag_s):
-        out["follow.target_accel_feedforward_s"] = round(max(0.0, real.ramp_lag_s), 2)
+        out["follow.target_accel_feedforward_s"] = round(max(0.0, real.ramp_lag_s) + velocity_estimate_lag_s, 2)
     fitted = fit_velocity_model(real, plan)
     if fitted is not None:
         for key, value in fitted.items():

@@ -33,7 +33,8 @@ def test_suggested_keys_reproduce_the_measured_drag() -> None:
     keys = mock_dynamics_from(real)
     assert keys["dynamics.drag_per_s"] == pytest.approx(9.80665 * math.tan(math.radians(11.64)) / 5.0, abs=1e-3)
     assert keys["framing.velocity_response_s"] == 1.66
-    assert keys["follow.target_accel_feedforward_s"] == 1.66  # the lead: the vehicle's velocity response
+    # the lead: the vehicle's velocity response and the target-velocity estimate's lag (0.5 s by default)
+    assert keys["follow.target_accel_feedforward_s"] == pytest.approx(1.66 + 0.5)
     assert set(CALIBRATED_DYNAMICS) == {"ardupilot", "px4"}
     assert calibrated_dynamics("px4").drag_per_s == CALIBRATED_DYNAMICS["px4"]["drag_per_s"]
 
@@ -64,8 +65,8 @@ def test_suggested_keys_with_a_ramp_lead_by_the_ramp_lag_and_fit_the_shaped_mode
     # ramp's lag, and only a shaped (jerk-limited) model reproduces both.
     real = Measurement(velocity_rise_s=1.67, stop_time_s=2.27, ramp_lag_s=0.5, velocity_steady_m_s=5.0,
                        cruise_tilt_deg=11.6, peak_tilt_deg=20.8)
-    keys = mock_dynamics_from(real)
-    assert keys["follow.target_accel_feedforward_s"] == 0.5
+    keys = mock_dynamics_from(real, velocity_estimate_lag_s=0.5)
+    assert keys["follow.target_accel_feedforward_s"] == 1.0
     assert keys["framing.velocity_response_s"] == 1.67
     assert "dynamics.velocity_shaping_jerk_m_s3" in keys
     assert keys["dynamics.max_horizontal_accel_m_s2"] < 4.0  # the path's limit, not the peak tilt's
