@@ -37,7 +37,7 @@ class VehicleState:
 
 
 class MultirotorModel:
-    """Horizontal velocity tracking (first-order or shaped, see :class:`DynamicsConfig`), first-order vertical
+    """Horizontal velocity tracking (first-order, shaped or PI: see :class:`DynamicsConfig`), first-order vertical
     velocity and yaw-rate lags, and ground contact.
 
     ``step`` moves toward ``target_velocity_ned_m_s`` / ``target_yaw_rate_rad_s``; when ``armed`` is
@@ -129,7 +129,6 @@ class MultirotorModel:
         s.pitch_rad = -math.atan2(fwd, GRAVITY_M_S2)
         s.roll_rad = math.atan2(right, GRAVITY_M_S2)
 
-
     def _shaped_accel(self, target: list[float], dt: float, armed: bool) -> tuple[float, float]:
         """Advance the shaped model's path toward the horizontal ``target`` (NED m/s) by ``dt`` s and return the
         vehicle's acceleration (m/s^2, north, east) following it."""
@@ -157,7 +156,6 @@ class MultirotorModel:
         tau = max(c.velocity_time_constant_s, dt)
         v = self.state.velocity_ned_m_s
         return (pv[0] - v[0]) / tau, (pv[1] - v[1]) / tau  # the airframe tilts into the path's acceleration late
-
 
     def _pi_accel(self, target: list[float], dt: float, armed: bool) -> tuple[float, float]:
         """Advance the ``pi`` model's velocity loop toward the horizontal ``target`` (NED m/s) by ``dt`` s and
