@@ -193,7 +193,8 @@ _MEASURED = {"rise_s": "velocity_rise_s", "steady_m_s": "velocity_steady_m_s", "
              "ramp_lag_s": "ramp_lag_s", "peak_tilt_deg": "peak_tilt_deg", "peak_brake_tilt_deg": "peak_brake_tilt_deg"}
 
 
-def fit_velocity_model(real: Measurement, plan: CalibrationPlan = CalibrationPlan()) -> Optional[dict[str, float | str]]:
+def fit_velocity_model(real: Measurement,
+                       plan: CalibrationPlan = CalibrationPlan()) -> Optional[dict[str, float | str]]:
     """The mock's horizontal velocity model (DynamicsConfig keys) closest to ``real``: the first-order model (time
     constant = the rise time, steady ratio = the steady speed's), or the best of two grids, ``shaped``
     (acceleration 1.5-4.5 m/s^2, jerk 2-10 m/s^3, airframe lag 0.05-0.45 s) and ``pi`` (P 1.0-2.0 1/s, I 0.3-0.8
