@@ -117,7 +117,8 @@ def test_ardupilot_fixed_camera_keeps_the_target_in_frame(ardupilot_sitl: SitlPr
 
 @pytest.mark.xfail(reason="issue 14, open: PX4's SIH quadrotor needs 31 deg of tilt at the car's 6 m/s and flies 10-20 % "
                           "below its speed command; with a camera fixed for hover and cruise it falls 10-30 m behind "
-                          "(measured: in frame 100 %, distance error 15-20 m against the mock's 9.8 m; one of three runs "
+                          "(measured: in frame 100 %, distance error 15-20 m against the mock's 7.8 m, 9.8 m before it "
+                          "modelled PX4's PI velocity loop; one of three runs "
                           "lost the small, distant car at 26 s)", strict=False)
 def test_px4_sih_fixed_camera_keeps_the_target_in_frame(px4_sitl: SitlProcess, tmp_path: Path) -> None:
     # Before: 17 % in frame (the SIH quadrotor holds 24 deg of tilt at 4.5 m/s).
