@@ -173,16 +173,15 @@ def simulate_velocity_response(dynamics: dict[str, float | str], plan: Calibrati
     step = fly(plan.step_hold_s, lambda t: plan.step_speed_m_s)
     stop = fly(plan.stop_hold_s, lambda t: 0.0)
     fly(3.0, lambda t: 0.0)
-    ramp_s = plan.step_speed_m_s / plan.ramp_accel_m_s2
-    ramp = fly(ramp_s + 3.0, lambda t: min(plan.ramp_accel_m_s2 * t, plan.step_speed_m_s))
+    ramp = fly(_ramp_duration_s(plan), _ramp_command(plan))
     nan = math.nan
     rise = _rise_time([(t, v) for t, v, _ in step], plan.step_speed_m_s)
     steady = _tail_mean([(t, v) for t, v, _ in step], plan.step_hold_s - 2.0)
     stopped = next((t for t, v, _ in stop if abs(v) < 0.5), None)
-    half = _rise_time([(t, v) for t, v, _ in ramp], plan.step_speed_m_s, 0.5)
+    lag = _ramp_lag_s([(t, v) for t, v, _ in ramp], plan)
     return VelocityResponse(rise if rise is not None else nan, steady if steady is not None else nan,
                             max(p for _, _, p in step), stopped if stopped is not None else nan,
-                            max(-p for _, _, p in stop), half - 0.5 * ramp_s if half is not None else nan)
+                            max(-p for _, _, p in stop), lag if lag is not None else nan)
 
 
 #: Weights of the quantities :func:`fit_velocity_model` matches (on relative errors): the times and the speed
@@ -204,8 +203,8 @@ def fit_velocity_model(real: Measurement,
     required = (real.velocity_rise_s, real.stop_time_s, real.ramp_lag_s)
     if any(w is None or not math.isfinite(w) or w <= 0.0 for w in required):
         return None
-    wanted = {k: getattr(real, name) for k, name in _MEASURED.items()}
-    wanted = {k: float(v) for k, v in wanted.items() if v is not None and math.isfinite(v) and abs(v) > 1e-6}
+    wanted = {k: float(v) for k, name in _MEASURED.items()
+              if (v := getattr(real, name)) is not None and math.isfinite(v) and abs(v) > 1e-6}
     drag = real.drag_per_s if real.drag_per_s is not None and math.isfinite(real.drag_per_s) else 0.0
 
     def miss(dynamics: dict[str, float | str]) -> float:
@@ -255,15 +254,16 @@ def mock_dynamics_from(real: Measurement, plan: CalibrationPlan = CalibrationPla
         velocity_estimate_lag_s = FollowConfig().target_velocity_tau_s
     out: dict[str, float | str] = {}
     if real.velocity_rise_s is not None:
-        out["dynamics.velocity_time_constant_s"] = round(real.velocity_rise_s, 2)
         out["framing.velocity_response_s"] = round(real.velocity_rise_s, 2)
-        out["follow.target_accel_feedforward_s"] = round(real.velocity_rise_s + velocity_estimate_lag_s, 2)
-    if real.ramp_lag_s is not None and math.isfinite(real.ramp_lag_s):
-        out["follow.target_accel_feedforward_s"] = round(max(0.0, real.ramp_lag_s) + velocity_estimate_lag_s, 2)
+    ramp_measured = real.ramp_lag_s is not None and math.isfinite(real.ramp_lag_s)
+    flown_late_s = max(0.0, real.ramp_lag_s) if ramp_measured else real.velocity_rise_s
+    if flown_late_s is not None:
+        out["follow.target_accel_feedforward_s"] = round(flown_late_s + velocity_estimate_lag_s, 2)
     fitted = fit_velocity_model(real, plan)
-    if fitted is not None:
-        for key, value in fitted.items():
-            out[f"dynamics.{key}"] = round(value, 3) if isinstance(value, float) else value
+    if fitted is None and real.velocity_rise_s is not None:  # no ramp: the first-order model of the step
+        fitted = {"velocity_time_constant_s": round(real.velocity_rise_s, 2)}
+    for key, value in (fitted or {}).items():
+        out[f"dynamics.{key}"] = round(value, 3) if isinstance(value, float) else value
     if real.drag_per_s is not None:
         out["dynamics.drag_per_s"] = round(real.drag_per_s, 3)
         out["framing.drag_per_s"] = round(real.drag_per_s, 3)
@@ -298,16 +298,17 @@ def _forward_speed(link: AutopilotLink) -> float:
     return vn * math.cos(t.yaw_rad) + ve * math.sin(t.yaw_rad)
 
 
-def _hold(link: AutopilotLink, duration_s: float, vx: float, yaw_rate: float,
+def _hold(link: AutopilotLink, duration_s: float, vx: float | Callable[[float], float], yaw_rate: float,
           sample: Callable[[float], None]) -> None:
-    """Stream a body-velocity setpoint (forward ``vx`` m/s, ``yaw_rate`` rad/s) for ``duration_s``, calling
-    ``sample(t)`` every :data:`SAMPLE_S` with the time since the start (s)."""
+    """Stream a body-velocity setpoint (forward ``vx`` m/s, or ``vx(t)`` for a changing one; ``yaw_rate`` rad/s)
+    for ``duration_s``, calling ``sample(t)`` every :data:`SAMPLE_S` with the time since the start (s)."""
+    command = vx if callable(vx) else (lambda t: vx)
     t0 = time.monotonic()
     while True:
         t = time.monotonic() - t0
         if t >= duration_s:
             return
-        if not link.send_velocity_body(vx, 0.0, 0.0, yaw_rate):
+        if not link.send_velocity_body(command(t), 0.0, 0.0, yaw_rate):
             raise LinkError(f"setpoint refused: {link.can_command.reason}")
         sample(t)
         time.sleep(SAMPLE_S)
@@ -318,6 +319,23 @@ def _rise_time(samples: list[tuple[float, float]], target: float, fraction: floa
         if math.isfinite(v) and abs(v) >= fraction * abs(target):
             return t
     return None
+
+
+def _ramp_command(plan: CalibrationPlan) -> Callable[[float], float]:
+    """The ramp's forward speed command (m/s) at ``t`` s from its start."""
+    return lambda t: min(plan.ramp_accel_m_s2 * t, plan.step_speed_m_s)
+
+
+def _ramp_duration_s(plan: CalibrationPlan) -> float:
+    """The ramp up to ``step_speed_m_s`` and 3 s held at it."""
+    return plan.step_speed_m_s / plan.ramp_accel_m_s2 + 3.0
+
+
+def _ramp_lag_s(samples: list[tuple[float, float]], plan: CalibrationPlan) -> Optional[float]:
+    """How much later than the command the flown speed of ``samples`` ((t, m/s) from the ramp's start) passes half
+    the ramp's final speed (s); None if it never does."""
+    half = _rise_time(samples, plan.step_speed_m_s, 0.5)
+    return half - 0.5 * plan.step_speed_m_s / plan.ramp_accel_m_s2 if half is not None else None
 
 
 def _tail_mean(samples: list[tuple[float, float]], from_s: float) -> Optional[float]:
@@ -380,17 +398,9 @@ def measure(link: AutopilotLink, plan: CalibrationPlan = CalibrationPlan(),
     m.peak_brake_tilt_deg = max((-v for _, v in tilt if math.isfinite(v)), default=None)
 
     log("forward velocity ramp")
-    rate = plan.ramp_accel_m_s2
-    ramp_s = plan.step_speed_m_s / rate
-    speed.clear()
-    t0 = time.monotonic()
-    while (t := time.monotonic() - t0) < ramp_s + 3.0:
-        if not link.send_velocity_body(min(rate * t, plan.step_speed_m_s), 0.0, 0.0, 0.0):
-            raise LinkError(f"setpoint refused: {link.can_command.reason}")
-        speed.append((t, _forward_speed(link)))
-        time.sleep(SAMPLE_S)
-    half = _rise_time(speed, plan.step_speed_m_s, 0.5)
-    m.ramp_lag_s = half - 0.5 * ramp_s if half is not None else None
+    speed.clear(), tilt.clear()
+    _hold(link, _ramp_duration_s(plan), _ramp_command(plan), 0.0, sample_motion)
+    m.ramp_lag_s = _ramp_lag_s(speed, plan)
     _hold(link, plan.stop_hold_s, 0.0, 0.0, lambda t: None)
 
     log("yaw-rate step")

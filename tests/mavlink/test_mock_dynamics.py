@@ -11,7 +11,8 @@ from sim_replay.flights.calibration import (CalibrationPlan, Measurement, fit_ve
 from sim_replay.mock_autopilot.config import DynamicsConfig
 from sim_replay.mock_autopilot.dynamics import MultirotorModel, VehicleState
 
-SHAPED = {"velocity_model": "shaped", "velocity_time_constant_s": 0.15, "max_horizontal_accel_m_s2": 2.5, "velocity_shaping_jerk_m_s3": 5.0}
+SHAPED = {"velocity_model": "shaped", "velocity_time_constant_s": 0.15, "max_horizontal_accel_m_s2": 2.5,
+          "velocity_shaping_jerk_m_s3": 5.0}
 
 
 def _fly(dynamics: dict, command, duration_s: float, dt: float = 0.01) -> list[tuple[float, float, float]]:
