@@ -86,7 +86,9 @@ class LoopStep:
     latency_ms: dict[str, float]
 
 
-TelemetryProvider = Callable[[bool], VehicleTelemetry]
+#: ``(camera_ok, capture_monotonic_s)`` -> the control snapshot; ``capture_monotonic_s`` is the frame's capture time
+#: (``time.monotonic()`` seconds; None without a frame or a capture time): the pose is taken as it was then.
+TelemetryProvider = Callable[[bool, Optional[float]], VehicleTelemetry]
 
 
 class FollowLoop:
@@ -122,9 +124,14 @@ class FollowLoop:
             link.camera_tracking.defer_selection_acks(self.config.camera_timeout_s + 0.5)
 
     # ------------------------------------------------------------------ inputs
-    def _link_telemetry(self, camera_ok: bool) -> VehicleTelemetry:
+    def _link_telemetry(self, camera_ok: bool, capture_monotonic_s: Optional[float] = None) -> VehicleTelemetry:
+        """The link's telemetry, with the vehicle's and the camera's pose as reported when the frame was captured
+        (``capture_monotonic_s``; None: the latest): the box the tracker found is where the target was in *that*
+        image, and a camera fixed to the body may have pitched by degrees while the tracker ran."""
         camera = self.follower.config.camera
-        return vehicle_telemetry(self.link.telemetry, self.link.follow_mode, self.link.heartbeat_overdue_s, camera_ok,
+        snapshot = (self.link.telemetry if capture_monotonic_s is None
+                    else self.link.telemetry_at(capture_monotonic_s))
+        return vehicle_telemetry(snapshot, self.link.follow_mode, self.link.heartbeat_overdue_s, camera_ok,
                                  camera.fixed_pitch_rad, fixed_camera=self.follower.fixed_camera)
 
     def select_target(self, frame: Frame, box_xywh: tuple[float, float, float, float], source: str = "command line") -> bool:
@@ -225,7 +232,7 @@ class FollowLoop:
                 result = self.tracker.track(frame.image) if prior is not None else None
             self._last_track = result
         t1 = time.monotonic()
-        telemetry = self._telemetry(camera_ok)
+        telemetry = self._telemetry(camera_ok, frame.capture_monotonic_s if frame is not None else None)
         if telemetry.link_ok:
             # Engage on an *entry* into the follow mode (or a new target selection, which clears
             # _mode_ok_prev). While the link is down the last mode seen is kept: coming back in the same
@@ -246,7 +253,7 @@ class FollowLoop:
             self._image_size = image_size
         step = self.follower.step(t, box, score, telemetry, image_size=image_size)
         t2 = time.monotonic()
-        sent_sp, sent_gimbal = self._send(step)
+        sent_sp, sent_gimbal = self._send(step, t)
         for tr in step.transitions:
             self._on_transition(tr)
         self._publish_tracking(step, frame)
@@ -264,7 +271,7 @@ class FollowLoop:
             self._annotate(frame, out)
         return out
 
-    def _send(self, step: FollowStep) -> tuple[bool, bool]:
+    def _send(self, step: FollowStep, t_s: float) -> tuple[bool, bool]:
         cmd = step.command
         link = self.link
         if link is None:
@@ -282,7 +289,7 @@ class FollowLoop:
         if sent and cmd.gimbal_mode in ("rate", "angle") and getattr(link.gimbal, "present", True):  # fixed camera: none
             try:
                 if cmd.gimbal_mode == "rate":
-                    link.gimbal.set_rates(cmd.gimbal_pitch_rate_rad_s, cmd.gimbal_yaw_rate_rad_s)
+                    link.gimbal.set_rates(cmd.gimbal_pitch_rate_rad_s, cmd.gimbal_yaw_rate_rad_s, time_s=t_s)
                 else:
                     link.gimbal.set_angles(cmd.gimbal_pitch_rad, cmd.gimbal_yaw_rad)
                 gimbal = True

@@ -42,7 +42,7 @@ from app.mavlink.modes import AutopilotKind
 from app.mavlink.safety import GateStatus, evaluate_gate, follow_mode_for, is_airborne
 from app.mavlink.setpoints import VelocitySetpoint, clamp_setpoint, encode_velocity_setpoint
 from app.mavlink.signing import install_verify_first_signing, load_signing_key, signing_timestamp_now
-from app.mavlink.telemetry import Telemetry, update_telemetry
+from app.mavlink.telemetry import Telemetry, TelemetryHistory, update_telemetry
 
 log = logging.getLogger(__name__)
 
@@ -117,6 +117,7 @@ class AutopilotLink:
         self._send_lock = threading.Lock()
         self._state_lock = threading.RLock()
         self._telemetry = Telemetry()
+        self._history = TelemetryHistory()
         self._start_s = time.monotonic()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -203,6 +204,13 @@ class AutopilotLink:
         """The latest telemetry snapshot (immutable; ``snapshot_time_s`` is now)."""
         with self._state_lock:
             return dataclasses.replace(self._telemetry, snapshot_time_s=time.monotonic())
+
+    def telemetry_at(self, time_s: float) -> Telemetry:
+        """The latest telemetry snapshot with the vehicle's and the gimbal's pose (attitude, position, velocity,
+        gimbal angles) as last reported at ``time_s`` (``time.monotonic()`` seconds, e.g. a frame's capture time;
+        the last 2 s are kept); mode, arming and heartbeat are the latest. ``snapshot_time_s`` is now."""
+        with self._state_lock:
+            return dataclasses.replace(self._history.at(time_s, self._telemetry), snapshot_time_s=time.monotonic())
 
     @property
     def autopilot(self) -> AutopilotKind | None:
@@ -495,6 +503,7 @@ class AutopilotLink:
             new = update_telemetry(self._telemetry, msg)
             if new is not None:
                 self._telemetry = new
+                self._history.add(time.monotonic(), new)
             for w in self._waiters:
                 if w.msg_type == mtype and not w.event.is_set():
                     w.msg = msg

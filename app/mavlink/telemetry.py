@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, replace
+from collections import deque
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 from app.mavlink.geometry import quaternion_to_euler
@@ -170,3 +171,52 @@ def _with_body_gimbal(t: Telemetry) -> Telemetry:
                          t.gimbal_yaw_frame or "vehicle")
     pitch, yaw = body_relative_angles(att, t.roll_rad or 0.0, t.pitch_rad or 0.0)
     return replace(t, gimbal_pitch_rad=pitch, gimbal_yaw_rad=yaw)
+
+
+#: The snapshot fields that describe where the vehicle and its camera were (attitude, position, velocity, gimbal):
+#: :meth:`TelemetryHistory.at` takes these from the moment asked for and every other field (mode, arming, heartbeat,
+#: home, health) from the latest snapshot.
+POSE_FIELDS: tuple[str, ...] = (
+    "roll_rad", "pitch_rad", "yaw_rad", "yaw_rate_rad_s", "attitude_time_s",
+    "position_ned_m", "velocity_ned_m_s", "local_position_time_s",
+    "lat_deg", "lon_deg", "alt_amsl_m", "relative_alt_m", "heading_rad", "global_position_time_s",
+    "gimbal_pitch_rad", "gimbal_yaw_rad", "gimbal_roll_horizon_rad", "gimbal_pitch_horizon_rad",
+    "gimbal_yaw_heading_rad", "gimbal_yaw_frame", "gimbal_source", "gimbal_time_s",
+)
+assert set(POSE_FIELDS) <= {f.name for f in fields(Telemetry)}
+
+
+class TelemetryHistory:
+    """The snapshots of the last ``span_s`` seconds (receive times, ``time.monotonic()`` seconds), so that a camera
+    frame is paired with the vehicle's pose when it was captured, not when the tracker has finished with it.
+
+    A camera fixed to the body pitches with the vehicle at up to 20-40 deg/s while it accelerates; the 60-100 ms a
+    frame spends in the tracker then put the target 1-4 deg off where the latest attitude says it is (about 1-3 m of
+    ground distance at 25 m height and 45 deg depression), every time the vehicle changed its tilt. Not thread-safe:
+    the link calls it under its state lock.
+    """
+
+    def __init__(self, span_s: float = 2.0) -> None:
+        if not span_s > 0.0:
+            raise ValueError(f"TelemetryHistory needs span_s > 0, got {span_s!r}")
+        self.span_s = float(span_s)
+        self._entries: deque[tuple[float, Telemetry]] = deque()
+
+    def add(self, time_s: float, snapshot: Telemetry) -> None:
+        """Keep ``snapshot``, received at ``time_s``; drop those older than ``span_s`` before it."""
+        self._entries.append((time_s, snapshot))
+        while self._entries and self._entries[0][0] < time_s - self.span_s:
+            self._entries.popleft()
+
+    def at(self, time_s: float, latest: Telemetry) -> Telemetry:
+        """``latest`` with its pose fields (:data:`POSE_FIELDS`) as they were at ``time_s``: from the last snapshot
+        received at or before it. Before the oldest snapshot kept, the oldest one's; with none kept, ``latest``
+        unchanged."""
+        past = None
+        for received_s, snapshot in reversed(self._entries):
+            past = snapshot
+            if received_s <= time_s:
+                break
+        if past is None or past is latest:
+            return latest
+        return replace(latest, **{name: getattr(past, name) for name in POSE_FIELDS})

@@ -131,8 +131,9 @@ def test_the_scenario_sets_the_ground_point_at_half_the_targets_length_unless_th
 @pytest.mark.slow
 def test_mock_latency_delays_the_setpoint_and_drops_the_frames_that_come_while_the_loop_is_busy(straight_road,
                                                                                                  tmp_path):
-    """``mock_latency_s = 0.1``: a frame's telemetry and setpoint are 0.1 s after its capture (the vehicle has flown
-    on by its speed x 0.1 s), and at 15 fps every other frame comes while the loop is still busy."""
+    """``mock_latency_s = 0.1``: a frame's setpoint lands 0.1 s after its capture and at 15 fps every other frame
+    comes while the loop is still busy; the telemetry of those 0.1 s has reached the link by then, but the loop
+    steers the frame with the pose at its capture (as with no latency), not the vehicle's 0.1 s later one."""
     leads = {}
     for latency in (0.0, 0.1):
         out = tmp_path / f"lat{latency}"
@@ -155,7 +156,8 @@ def test_mock_latency_delays_the_setpoint_and_drops_the_frames_that_come_while_t
         flown_tel = np.linalg.norm(tel - tel[0], axis=1)[moving]
         flown_truth = np.linalg.norm(truth - truth[0], axis=1)[moving]
         leads[latency] = float(np.median((flown_tel - flown_truth) / speed[moving]))
-    assert leads[0.1] - leads[0.0] == pytest.approx(0.1, abs=0.03), leads
+    # one 20 Hz telemetry interval at most: without the pose at the capture the lead was the 0.1 s latency
+    assert leads[0.1] - leads[0.0] == pytest.approx(0.0, abs=0.05), leads
 
 
 def test_the_scenario_is_anchored_on_the_vehicles_pose_after_take_off(straight_road) -> None:
