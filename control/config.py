@@ -110,7 +110,9 @@ class FramingConfig:
     )
     velocity_response_s: float = param(
         0.8, "s", "Response time of the autopilot's velocity loop: a speed command dv above the current speed asks "
-        "for about dv / this acceleration (measured per autopilot by `sglafollow calibrate-mock`).", gt=0.0, le=10.0,
+        "for about dv / this acceleration. `sglafollow calibrate-mock` suggests how late the vehicle flies a velocity "
+        "ramp plus follow.target_velocity_tau_s (ArduPilot SITL 1.15 s, PX4 SIH 1.5 s): the regime of following an "
+        "accelerating target, not a step's rise time.", gt=0.0, le=10.0,
     )
     drag_per_s: float = param(
         0.45, "1/s", "Linear drag of the airframe: at steady forward speed v it holds a nose-down tilt of "

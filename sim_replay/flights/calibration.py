@@ -243,21 +243,25 @@ def mock_dynamics_from(real: Measurement, plan: CalibrationPlan = CalibrationPla
                        velocity_estimate_lag_s: Optional[float] = None) -> dict[str, float | str]:
     """The mock's dynamics keys that reproduce ``real``, and the control keys that match it; only those measured.
 
-    - the framing guard's model: the step's rise time;
     - the target-acceleration lead (``follow.target_accel_feedforward_s``): how late the vehicle flies a ramp (the
       ramp's lag; the rise time when the ramp was not flown) plus ``velocity_estimate_lag_s``, how late the follow
       loop's estimate of the target's velocity is (its ``follow.target_velocity_tau_s``; None: the default's);
+    - the framing guard's model (``framing.velocity_response_s``, ``a = dv / it``): the same time. Following an
+      accelerating target, the command runs ahead of the flown speed by about that much, and the guard has to
+      predict the acceleration (the tilt) of that regime. The step's rise time (1.6 s on ArduPilot SITL, whose
+      jerk-limited path answers any error above 1.25 m/s with its full 2.5 m/s^2) let ArduPilot tilt the target
+      out of a fixed camera's view; half the ramp's lag starved it of speed and it fell behind (flown on the
+      latency-faithful mock: in frame 92.8 % at 0.5 s, 100 % from 0.65 s, distance error least at 1.1-1.35 s);
     - with the ramp, the velocity model :func:`fit_velocity_model` finds.
     """
     if velocity_estimate_lag_s is None:
         from control.config import FollowConfig
         velocity_estimate_lag_s = FollowConfig().target_velocity_tau_s
     out: dict[str, float | str] = {}
-    if real.velocity_rise_s is not None:
-        out["framing.velocity_response_s"] = round(real.velocity_rise_s, 2)
     ramp_measured = real.ramp_lag_s is not None and math.isfinite(real.ramp_lag_s)
     flown_late_s = max(0.0, real.ramp_lag_s) if ramp_measured else real.velocity_rise_s
     if flown_late_s is not None:
+        out["framing.velocity_response_s"] = round(flown_late_s + velocity_estimate_lag_s, 2)
         out["follow.target_accel_feedforward_s"] = round(flown_late_s + velocity_estimate_lag_s, 2)
     fitted = fit_velocity_model(real, plan)
     if fitted is None and real.velocity_rise_s is not None:  # no ramp: the first-order model of the step

@@ -32,7 +32,7 @@ def test_suggested_keys_reproduce_the_measured_drag() -> None:
                        peak_tilt_deg=20.7)
     keys = mock_dynamics_from(real)
     assert keys["dynamics.drag_per_s"] == pytest.approx(9.80665 * math.tan(math.radians(11.64)) / 5.0, abs=1e-3)
-    assert keys["framing.velocity_response_s"] == 1.66
+    assert keys["framing.velocity_response_s"] == pytest.approx(1.66 + 0.5)
     # the lead: the vehicle's velocity response and the target-velocity estimate's lag (0.5 s by default)
     assert keys["follow.target_accel_feedforward_s"] == pytest.approx(1.66 + 0.5)
     assert set(CALIBRATED_DYNAMICS) == {"ardupilot", "px4"}
@@ -67,6 +67,6 @@ def test_suggested_keys_with_a_ramp_lead_by_the_ramp_lag_and_fit_the_shaped_mode
                        cruise_tilt_deg=11.6, peak_tilt_deg=20.8)
     keys = mock_dynamics_from(real, velocity_estimate_lag_s=0.5)
     assert keys["follow.target_accel_feedforward_s"] == 1.0
-    assert keys["framing.velocity_response_s"] == 1.67
+    assert keys["framing.velocity_response_s"] == 1.0  # the guard predicts the loop's regime: the same lag
     assert "dynamics.velocity_shaping_jerk_m_s3" in keys
     assert keys["dynamics.max_horizontal_accel_m_s2"] < 4.0  # the path's limit, not the peak tilt's
