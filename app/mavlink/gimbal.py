@@ -7,8 +7,12 @@ Angles are radians relative to the vehicle body (pitch negative = down, yaw posi
 rad/s. v2: the link takes control with MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE and streams
 GIMBAL_MANAGER_SET_PITCHYAW (angles or rates, NaN for the unused pair); angles go on the wire in the
 protocol's frame (pitch relative to the horizon, yaw relative to the heading), converted with the vehicle's
-reported roll and pitch. Legacy mounts take angles only
-(in degrees on the wire), so rates are integrated into angle targets.
+reported roll and pitch. PX4's gimbal manager does not take that message (its MAVLink receiver handles
+GIMBAL_MANAGER_SET_ATTITUDE and GIMBAL_MANAGER_SET_MANUAL_CONTROL only): to PX4 the same angles and rates go as
+MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW (degrees, deg/s; not waited for), with ROLL_LOCK | PITCH_LOCK, without which
+PX4 takes the pitch relative to the body. Legacy mounts take angles only
+(in degrees on the wire), so rates are integrated into angle targets; so they are for PX4, whose gimbal module
+integrates rates only a little on a servo gimbal.
 """
 from __future__ import annotations
 
@@ -21,6 +25,7 @@ from app.mavlink.dialect import mav
 from app.mavlink.config import GimbalConfig
 from app.mavlink.errors import LinkError
 from app.mavlink.gimbal_attitude import horizon_angles
+from app.mavlink.modes import AutopilotKind
 
 if TYPE_CHECKING:  # pragma: no cover
     from app.mavlink.link import AutopilotLink
@@ -28,9 +33,18 @@ if TYPE_CHECKING:  # pragma: no cover
 log = logging.getLogger(__name__)
 _NAN = float("nan")
 
+#: PX4: pitch (and roll) relative to the horizon, yaw relative to the vehicle's heading, as the protocol's
+#: GIMBAL_MANAGER_SET_PITCHYAW defines them without flags.
+PX4_PITCHYAW_FLAGS = mav.GIMBAL_MANAGER_FLAGS_ROLL_LOCK | mav.GIMBAL_MANAGER_FLAGS_PITCH_LOCK
+
 
 def _clamp(value: float, low: float, high: float) -> float:
     return max(low, min(high, value))
+
+
+def _first(*values: float | None) -> float:
+    """The first of ``values`` that is not None (0.0 if all are)."""
+    return next((v for v in values if v is not None), 0.0)
 
 
 class GimbalControl:
@@ -43,8 +57,8 @@ class GimbalControl:
         self.pitch_limits_rad = (cfg.pitch_min_rad, cfg.pitch_max_rad)
         self.yaw_limits_rad = (cfg.yaw_min_rad, cfg.yaw_max_rad)
         self.in_control = False
-        self._legacy_target: tuple[float, float] | None = None
-        self._legacy_time: float | None = None
+        self._angle_target: tuple[float, float] | None = None
+        self._angle_time: float | None = None
 
     def discover(self) -> str:
         """Choose the protocol (config or discovery) and take control for v2. Returns ``v2``/``legacy``/``none``."""
@@ -90,8 +104,12 @@ class GimbalControl:
         return self.protocol in ("v2", "legacy")
 
     def take_control(self) -> None:
-        """v2: become primary controller of the gimbal (MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE, -2 = myself)."""
-        self._link.command(mav.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE, [-2, -2, -1, -1, 0, 0, self.cfg.gimbal_device_id])
+        """v2: become primary controller of the gimbal (MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE with this link's own
+        system and component id: the "-2 = set itself" of the protocol puts the sender in control on ArduPilot but
+        the autopilot itself on PX4, which then denies the link's pitch/yaw commands)."""
+        cfg = self._link.cfg
+        self._link.command(mav.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE,
+                           [cfg.system_id, cfg.component_id, -1, -1, 0, 0, self.cfg.gimbal_device_id])
         self.in_control = True
 
     def release(self) -> None:
@@ -117,40 +135,67 @@ class GimbalControl:
             # The protocol's angles: pitch relative to the horizon, yaw relative to the heading (no YAW_LOCK).
             t = self._link.telemetry
             wire_pitch, wire_yaw = horizon_angles(pitch, yaw, t.roll_rad or 0.0, t.pitch_rad or 0.0)
-            self._link.send_message(self._link.encoder.gimbal_manager_set_pitchyaw_encode(
-                self._link.cfg.target_system, self._link.cfg.target_component, 0, self.cfg.gimbal_device_id,
-                wire_pitch, wire_yaw, _NAN, _NAN))
+            self._pitchyaw(wire_pitch, wire_yaw, _NAN, _NAN)
+            self._angle_target, self._angle_time = (wire_pitch, wire_yaw), None  # rates (PX4) move on from here
         else:
             self._mount_control(pitch, yaw)
         return pitch, yaw
 
-    def set_rates(self, pitch_rate_rad_s: float, yaw_rate_rad_s: float) -> tuple[float, float]:
-        """Move at body-relative rates (clamped). Returns the clamped (pitch_rate, yaw_rate)."""
+    def set_rates(self, pitch_rate_rad_s: float, yaw_rate_rad_s: float,
+                  time_s: float | None = None) -> tuple[float, float]:
+        """Move at body-relative rates (clamped). Returns the clamped (pitch_rate, yaw_rate). ``time_s``: the
+        caller's clock (s; the frame's timestamp, simulated seconds in a simulation) by which rates are integrated
+        into angle targets where the gimbal gets angles (legacy mounts, PX4); None: ``time.monotonic()``."""
         self._require()
         if not (math.isfinite(pitch_rate_rad_s) and math.isfinite(yaw_rate_rad_s)):
             raise ValueError(f"gimbal rates must be finite, got {pitch_rate_rad_s!r}, {yaw_rate_rad_s!r}")
         pr = _clamp(pitch_rate_rad_s, -self.cfg.max_pitch_rate_rad_s, self.cfg.max_pitch_rate_rad_s)
         yr = _clamp(yaw_rate_rad_s, -self.cfg.max_yaw_rate_rad_s, self.cfg.max_yaw_rate_rad_s)
-        if self.protocol == "v2":
-            self._link.send_message(self._link.encoder.gimbal_manager_set_pitchyaw_encode(
-                self._link.cfg.target_system, self._link.cfg.target_component, 0, self.cfg.gimbal_device_id,
-                _NAN, _NAN, pr, yr))
+        if self.protocol == "v2" and not self._px4:
+            self._pitchyaw(_NAN, _NAN, pr, yr)
             return pr, yr
-        now = time.monotonic()
-        if self._legacy_target is None or self._legacy_time is None:
+        # Legacy mounts, and PX4's gimbal manager (rates it barely integrates on a servo gimbal: 10 deg/s for 2 s
+        # moved PX4 SITL's by 1.6 deg), get angle targets the rates move: PX4's in the protocol's frame (pitch from
+        # the horizon, yaw from the heading, the frame its stabilised gimbal holds and the rates are given in), a
+        # legacy mount's relative to the body (MOUNT_STATUS's angles).
+        v2 = self.protocol == "v2"
+        now = time.monotonic() if time_s is None else float(time_s)
+        if self._angle_target is None:  # start from where the gimbal reports itself
             t = self._link.telemetry
-            self._legacy_target = (t.gimbal_pitch_rad or 0.0, t.gimbal_yaw_rad or 0.0)
-            dt = 0.0
+            if v2:
+                self._angle_target = (_first(t.gimbal_pitch_horizon_rad, t.gimbal_pitch_rad),
+                                      _first(t.gimbal_yaw_heading_rad, t.gimbal_yaw_rad))
+            else:
+                self._angle_target = (t.gimbal_pitch_rad or 0.0, t.gimbal_yaw_rad or 0.0)
+        dt = 0.0 if self._angle_time is None or now < self._angle_time else min(now - self._angle_time, 0.2)
+        self._angle_time = now
+        pitch = _clamp(self._angle_target[0] + pr * dt, *self.pitch_limits_rad)
+        yaw = _clamp(self._angle_target[1] + yr * dt, *self.yaw_limits_rad)
+        if v2:
+            self._pitchyaw(pitch, yaw, _NAN, _NAN)
+            self._angle_target = (pitch, yaw)
         else:
-            dt = min(now - self._legacy_time, 0.2)
-        self._legacy_time = now
-        pitch = _clamp(self._legacy_target[0] + pr * dt, *self.pitch_limits_rad)
-        yaw = _clamp(self._legacy_target[1] + yr * dt, *self.yaw_limits_rad)
-        self._mount_control(pitch, yaw)
+            self._mount_control(pitch, yaw)
         return pr, yr
 
+    @property
+    def _px4(self) -> bool:
+        """PX4's gimbal manager: pitch/yaw as MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, rate commands as angle targets."""
+        return self._link.autopilot is AutopilotKind.PX4
+
+    def _pitchyaw(self, pitch_rad: float, yaw_rad: float, pitch_rate_rad_s: float, yaw_rate_rad_s: float) -> None:
+        """v2: angles in the protocol's frame (rad) or rates (rad/s), NaN for the unused pair."""
+        if self._px4:
+            self._link.command_no_wait(mav.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
+                                       [math.degrees(pitch_rad), math.degrees(yaw_rad), math.degrees(pitch_rate_rad_s),
+                                        math.degrees(yaw_rate_rad_s), PX4_PITCHYAW_FLAGS, 0, self.cfg.gimbal_device_id])
+            return
+        self._link.send_message(self._link.encoder.gimbal_manager_set_pitchyaw_encode(
+            self._link.cfg.target_system, self._link.cfg.target_component, 0, self.cfg.gimbal_device_id,
+            pitch_rad, yaw_rad, pitch_rate_rad_s, yaw_rate_rad_s))
+
     def _mount_control(self, pitch_rad: float, yaw_rad: float) -> None:
-        self._legacy_target = (pitch_rad, yaw_rad)
+        self._angle_target = (pitch_rad, yaw_rad)
         self._link.command_no_wait(mav.MAV_CMD_DO_MOUNT_CONTROL,
                                    [math.degrees(pitch_rad), 0.0, math.degrees(yaw_rad), 0, 0, 0,
                                     mav.MAV_MOUNT_MODE_MAVLINK_TARGETING])

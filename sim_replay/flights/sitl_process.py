@@ -190,10 +190,22 @@ def start_ardupilot(gimbal: bool = False, instance: Optional[int] = None, workdi
     return sitl
 
 
+#: PX4 parameters of a gimbal driven by PX4's own gimbal manager (``gimbal`` module): MAVLink gimbal protocol v2 in
+#: (MNT_MODE_IN 4), servo (AUX) outputs (MNT_MODE_OUT 0), stabilised on all axes (MNT_DO_STAB 1, as a servo
+#: mount that subtracts the vehicle's lean), a pitch range of -90..+45 deg. SIH simulates no gimbal body: PX4
+#: reports the stabilised setpoint as the gimbal's attitude (GIMBAL_DEVICE_ATTITUDE_STATUS, 5 Hz), as it does for
+#: any servo gimbal without feedback.
+PX4_GIMBAL_PARAMS: dict[str, float] = {"MNT_MODE_IN": 4, "MNT_MODE_OUT": 0, "MNT_DO_STAB": 1,
+                                       "MNT_MIN_PITCH": -90, "MNT_MAX_PITCH": 45}
+
+
 def start_px4(instance: Optional[int] = None, workdir: Optional[Path] = None,
-              start_timeout_s: float = 60.0) -> SitlProcess:
+              start_timeout_s: float = 60.0, gimbal: bool = False,
+              extra_params: Optional[dict[str, float]] = None) -> SitlProcess:
     """Start PX4 SITL with the SIH quadrotor (airframe 10040 ``sihsim_quadx``) in a working folder without
-    ``parameters.bson`` (fresh parameters). Returns once its start-up script finished."""
+    ``parameters.bson`` (fresh parameters). ``gimbal`` adds :data:`PX4_GIMBAL_PARAMS` (PX4's gimbal manager on
+    servo outputs); ``extra_params`` are set as well, both through PX4's start-up script (``PX4_PARAM_<name>``
+    environment variables, applied before its modules start). Returns once its start-up script finished."""
     build = px4_build_dir()
     if instance is None:
         candidates = list(range(1, 10))
@@ -209,6 +221,8 @@ def start_px4(instance: Optional[int] = None, workdir: Optional[Path] = None,
     (wd / "parameters.bson").unlink(missing_ok=True)
     (wd / "parameters_backup.bson").unlink(missing_ok=True)
     env = dict(os.environ, PX4_SIM_MODEL="sihsim_quadx", PX4_SIMULATOR="sihsim")
+    params = {**(PX4_GIMBAL_PARAMS if gimbal else {}), **(extra_params or {})}
+    env.update({f"PX4_PARAM_{name}": f"{value:g}" for name, value in params.items()})
     cmd = [str(build / "bin/px4"), "-d", "-i", str(instance), "-w", str(wd), str(build / "etc")]
     log_path = wd / "console.log"
     proc = _spawn(cmd, wd, env, log_path)
@@ -226,7 +240,8 @@ def main(argv: Optional[list[str]] = None) -> int:
 
     p = argparse.ArgumentParser(prog="python -m sim_replay.flights.sitl_process", description=main.__doc__)
     p.add_argument("autopilot", choices=("ardupilot", "px4"))
-    p.add_argument("--gimbal", action="store_true", help="ArduPilot: load copter-gimbal.parm (3-axis servo gimbal)")
+    p.add_argument("--gimbal", action="store_true", help="ArduPilot: load copter-gimbal.parm (3-axis servo gimbal); PX4: its gimbal manager "
+                   "on servo outputs (PX4_GIMBAL_PARAMS)")
     p.add_argument("--instance", type=int, help="instance number (default: a free one; PX4 0 has system id 1)")
     p.add_argument("--workdir", type=Path, help="working folder (default: a temporary one, removed at exit)")
     args = p.parse_args(argv)
@@ -234,7 +249,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         if args.autopilot == "ardupilot":
             sitl = start_ardupilot(gimbal=args.gimbal, instance=args.instance, workdir=args.workdir)
         else:
-            sitl = start_px4(instance=args.instance, workdir=args.workdir)
+            sitl = start_px4(instance=args.instance, workdir=args.workdir, gimbal=args.gimbal)
     except (SitlUnavailable, SitlStartError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -3,7 +3,9 @@ intervals and requests, gimbal manager and mount control) and SET_MODE, each ans
 
 As ArduPilot and PX4 do, a command whose parameters it reads are NaN, infinite, fractional where an integer is
 meant or outside their enum is DENIED (:mod:`.validation`). Angles on the wire in degrees (COMMAND_*) or radians
-(GIMBAL_MANAGER_SET_PITCHYAW); gimbal angles stored relative to the body.
+(GIMBAL_MANAGER_SET_PITCHYAW); gimbal angles stored relative to the body. As PX4 does, the PX4 personality ignores
+the GIMBAL_MANAGER_SET_PITCHYAW message (PX4's receiver does not handle it; MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW does)
+and takes a pitch without GIMBAL_MANAGER_FLAGS_PITCH_LOCK relative to the body.
 """
 from __future__ import annotations
 
@@ -11,7 +13,7 @@ import math
 from typing import Any, Callable
 
 from app.mavlink.dialect import mav
-from app.mavlink.gimbal_attitude import GimbalAttitude, body_relative_angles
+from app.mavlink.gimbal_attitude import GimbalAttitude, body_relative_angles, horizon_angles
 from app.mavlink.geometry import wrap_pi
 from app.mavlink.modes import PX4_MAIN_AUTO, AutopilotKind
 from sim_replay.mock_autopilot.personality import LAND
@@ -162,7 +164,10 @@ class CommandHandling:
         if sysid == -3:
             self._gimbal_primary = None
         elif sysid == -2:
-            self._gimbal_primary = (msg.get_srcSystem(), msg.get_srcComponent())
+            # "set itself in control": ArduPilot puts the sender in control, PX4 the autopilot itself (its MAV_SYS_ID
+            # and MAV_COMP_ID, for missions), so a companion computer that sends -2 to PX4 is then DENIED
+            self._gimbal_primary = ((self.cfg.system_id, self.cfg.component_id) if self.p.kind is AutopilotKind.PX4
+                                    else (msg.get_srcSystem(), msg.get_srcComponent()))
         elif sysid >= 0:
             self._gimbal_primary = (sysid, compid)
         return mav.MAV_RESULT_ACCEPTED
@@ -171,6 +176,11 @@ class CommandHandling:
         return self._gimbal_primary is None or self._gimbal_primary == (msg.get_srcSystem(), msg.get_srcComponent())
 
     def _gimbal_pitchyaw(self, pitch: float, yaw: float, pitch_rate: float, yaw_rate: float, flags: int) -> None:
+        if (self.p.kind is AutopilotKind.PX4 and math.isfinite(pitch)
+                and not flags & mav.GIMBAL_MANAGER_FLAGS_PITCH_LOCK):
+            # PX4 (gimbal module): a pitch without PITCH_LOCK is relative to the body; to the protocol's horizon frame
+            st = self.model.state
+            pitch = horizon_angles(pitch, yaw if math.isfinite(yaw) else 0.0, st.roll_rad, st.pitch_rad)[0]
         if math.isfinite(pitch) or math.isfinite(yaw):
             stabilised = self.cfg.gimbal.stabilised
             cur_p, cur_y = self.gimbal.state.pitch_rad, self.gimbal.state.yaw_rad
@@ -204,6 +214,8 @@ class CommandHandling:
     def _on_gimbal_set_pitchyaw(self, msg: Any, link: MockLink) -> None:
         if any(math.isinf(v) for v in (msg.pitch, msg.yaw, msg.pitch_rate, msg.yaw_rate)):
             self.rejected_inputs += 1
+            return
+        if self.p.kind is AutopilotKind.PX4:  # PX4's MAVLink receiver has no handler for this message
             return
         if self.cfg.gimbal.protocol == "v2" and self._gimbal_allowed(msg):
             self._gimbal_pitchyaw(msg.pitch, msg.yaw, msg.pitch_rate, msg.yaw_rate, int(msg.flags))

@@ -39,6 +39,57 @@ def test_gimbal_angles_and_rates(harness, personality, protocol):
     wait_until(lambda: mock.gimbal_attitude()[0] > p0 + 0.1, 5, "gimbal moving up")
 
 
+def test_px4_gimbal_takes_the_command_not_the_message(harness):
+    # PX4's MAVLink receiver has no handler for GIMBAL_MANAGER_SET_PITCHYAW (its source handles
+    # GIMBAL_MANAGER_SET_ATTITUDE and _SET_MANUAL_CONTROL only); its gimbal module takes MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW and, without
+    # GIMBAL_MANAGER_FLAGS_PITCH_LOCK, a pitch relative to the body. The mock's PX4 does the same, and the link
+    # sends PX4 the command with PITCH_LOCK.
+    mock, ports = harness.mock("px4", gimbal=GimbalModelConfig(protocol="v2"))
+    link = harness.link(ports[0], gimbal=GimbalConfig(protocol="auto", discovery_timeout_s=1.0))
+    assert link.gimbal.protocol == "v2"
+    p0 = mock.gimbal_attitude()[0]
+    for _ in range(5):
+        link.send_message(link.encoder.gimbal_manager_set_pitchyaw_encode(1, 1, 0, 0, math.radians(-60), 0.0,
+                                                                          math.nan, math.nan))
+        time.sleep(0.05)
+    time.sleep(0.3)
+    assert mock.gimbal_attitude()[0] == pytest.approx(p0, abs=0.01)  # ignored, as PX4 ignores it
+    link.gimbal.set_angles(math.radians(-40), 0.0)
+    wait_until(lambda: abs(mock.gimbal_attitude()[0] - math.radians(-40)) < 0.02, 5, "gimbal angle by command")
+    # "-2 = set itself in control" puts PX4 itself in control (measured on PX4 SITL: "Configured primary gimbal
+    # control sysid/compid from 0/0 to 1/1", then "GIMBAL_MANAGER_PITCHYAW from 1/191 denied"): the link sends its ids
+    assert mock._gimbal_primary == (1, 191)
+    link.command(mav.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE, [-2, -2, -1, -1, 0, 0, 0])
+    assert mock._gimbal_primary == (1, 1)
+
+
+def test_px4_gimbal_rates_move_a_horizon_target_that_holds_while_the_vehicle_tilts(harness):
+    # PX4 gets angle targets for the loop's rate commands. They live in the protocol's frame (pitch from the
+    # horizon), as PX4's stabilised gimbal holds them: a body-relative target would tilt the camera with every
+    # acceleration. Rates are integrated by the caller's clock (here simulated seconds, the mock running at 20x).
+    mock, link = harness.flying("px4", mock_kw={"gimbal": GimbalModelConfig(protocol="v2")},
+                                link_kw={"gimbal": GimbalConfig(protocol="auto", discovery_timeout_s=1.0)})
+    assert link.gimbal.protocol == "v2"
+    link.gimbal.set_angles(math.radians(-30), 0.0)
+    wait_until(lambda: abs(mock.gimbal.horizon_pitch_rad - math.radians(-30)) < 0.02, 5, "gimbal at -30 deg")
+    t0 = mock.sim_time_s
+    for _ in range(40):  # fly forward at 6 m/s with zero gimbal rates: the vehicle pitches nose-down
+        link.send_velocity_body(6.0, 0.0, 0.0, 0.0)
+        link.gimbal.set_rates(0.0, 0.0, time_s=mock.sim_time_s)
+        time.sleep(0.02)
+    _, _, st = mock.snapshot()
+    assert st.pitch_rad < math.radians(-5.0)
+    assert mock.gimbal.horizon_pitch_rad == pytest.approx(math.radians(-30), abs=math.radians(1.5))
+    # 0.2 rad/s up for 1 simulated second (in steps of the caller's clock): 0.2 rad higher
+    start = mock.gimbal.horizon_pitch_rad
+    t = mock.sim_time_s
+    for i in range(11):
+        link.gimbal.set_rates(0.2, 0.0, time_s=t + 0.1 * i)
+        time.sleep(0.01)
+    wait_until(lambda: abs(mock.gimbal.horizon_pitch_rad - (start + 0.2)) < 0.03, 5, "gimbal 0.2 rad higher")
+    assert mock.sim_time_s > t0
+
+
 @pytest.mark.slow
 def test_camera_tracking_round_trip_through_autopilot_routing(harness):
     # port 0: the app's link; port 1: a ground station. The mock routes between them like ArduPilot.

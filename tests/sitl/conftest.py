@@ -33,12 +33,13 @@ def ardupilot_sitl(request, tmp_path) -> Iterator[SitlProcess]:
 
 @pytest.fixture
 def px4_sitl(request, tmp_path) -> Iterator[SitlProcess]:
-    """PX4 SITL with the SIH quadrotor, fresh parameters (no parameters.bson)."""
+    """PX4 SITL with the SIH quadrotor, fresh parameters (no parameters.bson); ``@pytest.mark.parametrize("px4_sitl",
+    [True], indirect=True)`` adds PX4's gimbal manager on servo outputs (``PX4_GIMBAL_PARAMS``)."""
     try:
         px4_build_dir()
     except SitlUnavailable as exc:
         pytest.skip(f"PX4 SITL not available: {exc}")
-    sitl = start_px4(workdir=tmp_path / "px4")
+    sitl = start_px4(workdir=tmp_path / "px4", gimbal=bool(getattr(request, "param", False)))
     try:
         yield sitl
     finally:
