@@ -116,11 +116,17 @@ def _fly(args: argparse.Namespace, scenario, latency: Optional[float]) -> int:
         if note:
             print(note, file=sys.stderr)
     t0 = time.monotonic()
-    result = fly(scenario, tracker, tracker_name, control,
-                 FlightOptions(personality=args.personality, connect=args.connect, speedup=args.speedup,
-                               duration_s=args.duration, record_path=record, video_path=video,
-                               progress=not args.quiet, target_system=check_target_system(args.target_system),
-                               mock_latency_s=latency, **faults))
+    from app.mavlink.errors import LinkError
+
+    try:
+        result = fly(scenario, tracker, tracker_name, control,
+                     FlightOptions(personality=args.personality, connect=args.connect, speedup=args.speedup,
+                                   duration_s=args.duration, record_path=record, video_path=video,
+                                   progress=not args.quiet, target_system=check_target_system(args.target_system),
+                                   mock_latency_s=latency, **faults))
+    except LinkError as exc:  # no vehicle at the URL, a refused command, a set-up step that never completed
+        where = f"the vehicle at {args.connect}" if args.connect else f"the mocked {args.personality}"
+        raise UserError(f"replay with {where} failed: {exc}") from None
     summary = write_report(record, out, video_path=video)
     wall = time.monotonic() - t0
     _print_summary(summary, result, wall, tracker_name, note, out)

@@ -36,6 +36,7 @@ from app.mavlink.config import DEFAULT_STREAM_RATES_HZ
 from app.mavlink.errors import LinkError
 from app.mavlink.link import AutopilotLink
 from app.mavlink.modes import AutopilotKind
+from app.mavlink.telemetry import Telemetry
 from common.errors import UserError
 from control.config import CameraConfig, ControlConfig
 from sim_replay.flights.loopback import loopback_vehicle
@@ -260,6 +261,19 @@ def _anchor(placement: _Placement, link: AutopilotLink, mock: Optional[MockAutop
     placement.anchor(pos[0], pos[1], t.yaw_rad or 0.0)
 
 
+#: The vehicle counts as hovering (before a flight starts) within these of its height (m) and below this speed (m/s).
+SETTLED_HEIGHT_M = 0.5
+SETTLED_SPEED_M_S = 0.3
+
+
+def _settled(t: Telemetry, height_m: float) -> bool:
+    """True while the vehicle hovers at ``height_m`` (m above home): within :data:`SETTLED_HEIGHT_M` of it and
+    slower than :data:`SETTLED_SPEED_M_S` in every axis."""
+    v = t.velocity_ned_m_s
+    return (t.relative_alt_m is not None and abs(t.relative_alt_m - height_m) <= SETTLED_HEIGHT_M
+            and v is not None and max(abs(c) for c in v) < SETTLED_SPEED_M_S)
+
+
 def take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scenario) -> None:
     """Simulation only: follow mode, arm, take off to the scenario height, point the gimbal."""
     sim = SimulationCommands(link)
@@ -276,6 +290,9 @@ def take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scena
         # PX4 ends its Takeoff mode itself (then Hold); the link offers setpoints only to an airborne vehicle,
         # which a vehicle still taking off is not.
         sim.wait_until(lambda t: t.mode != "TAKEOFF", 20.0 + 10.0 / pace)
+        # PX4 SIH overshoots its take-off altitude by up to 2 m and is still moving when Takeoff ends: settle in Hold
+        # first, as a pilot would before handing over (the flight otherwise starts climbing and drifting).
+        sim.wait_until(lambda t: _settled(t, height), 30.0 + 10.0 / pace)
         # PX4 accepts OFFBOARD only after setpoints have streamed (> 2 Hz) for about 1 s.
         if mock is not None:  # step the simulated clock so the stream is dense in simulated time
             t = mock.sim_time_s

@@ -78,16 +78,20 @@ def _tracker():
 TUNING = Path(__file__).resolve().parents[2] / "docs" / "tuning"
 
 
-def fly_default_scenario(sitl: SitlProcess, out: Path, duration_s: float | None = None,
-                         config: Path | None = None) -> dict[str, object]:
-    """``replay --connect [--config config]`` of the default scenario against ``sitl``; the metrics as a dict."""
+def fly_default_scenario(sitl: SitlProcess | None, out: Path, duration_s: float | None = None,
+                         config: Path | None = None, personality: str = "ardupilot") -> dict[str, object]:
+    """``replay --connect [--config config]`` of the default scenario against ``sitl``; the metrics as a dict.
+    ``sitl`` None: the same flight on the mock of ``personality`` with the loop's own latency (``replay
+    --mock-latency real``), the mock a real-time SITL flight is compared with."""
     scenario = load_scenario("default")
     control = control_for_scenario(simulation_base_config(str(config) if config else None), scenario)
     tracker, name = _tracker()
+    out.mkdir(parents=True, exist_ok=True)
     record = out / "record.jsonl"
+    where = (dict(connect=sitl.url, target_system=sitl.system_id) if sitl is not None
+             else dict(personality=personality, mock_latency_s=None))
     result = fly(scenario, tracker, name, control,
-                 FlightOptions(connect=sitl.url, target_system=sitl.system_id, duration_s=duration_s,
-                               record_path=record))
+                 FlightOptions(duration_s=duration_s, record_path=record, **where))
     m = compute_metrics(read_record(record))
     return {"frames": result.frames, "final_state": result.final_state,
             "in_frame": m.target_in_frame_ratio,
@@ -95,12 +99,30 @@ def fly_default_scenario(sitl: SitlProcess, out: Path, duration_s: float | None 
             "lost_episodes": m.lost_episodes.count}
 
 
-def assert_follows_the_default_scenario(sitl: SitlProcess, out: Path, config: Path | None = None) -> None:
-    """Fly the default scenario against ``sitl``: the target stays in frame and following lasts to the end."""
-    m = fly_default_scenario(sitl, out, config=config)
+#: Done-when of issue 14: the SITL's distance error at most this multiple of the mock's on the same flight (the mock
+#: with the loop's own latency, ``replay --mock-latency real``, as a real-time SITL flight has it).
+MAX_DISTANCE_ERROR_VS_MOCK = 1.5
+
+
+def assert_follows_the_default_scenario(sitl: SitlProcess, out: Path, config: Path | None = None,
+                                        personality: str = "ardupilot",
+                                        open_gap: str | None = None) -> dict[str, object]:
+    """Fly the default scenario against ``sitl``: the target stays in frame and following lasts to the end; then the
+    same flight on the mock of ``personality``: the SITL's distance error is within
+    :data:`MAX_DISTANCE_ERROR_VS_MOCK` of the mock's. ``open_gap``: where that is still open (issue 14), why; the
+    test then xfails on the ratio alone, after the in-frame and following checks passed."""
+    m = fly_default_scenario(sitl, out / "sitl", config=config)
     print(m)
     assert m["in_frame"] >= MIN_IN_FRAME, m
     assert m["final_state"] == "following", m
+    mock = fly_default_scenario(None, out / "mock", config=config, personality=personality)
+    print("mock", mock)
+    within = m["distance_error_m"] <= MAX_DISTANCE_ERROR_VS_MOCK * mock["distance_error_m"]
+    if not within and open_gap is not None:
+        pytest.xfail(f"issue 14, open: distance error {m['distance_error_m']:.1f} m, more than "
+                     f"{MAX_DISTANCE_ERROR_VS_MOCK}x the mock's {mock['distance_error_m']:.1f} m: {open_gap}")
+    assert within, (m, mock)
+    return m
 
 
 @pytest.mark.parametrize("ardupilot_sitl", [True], indirect=True, ids=["gimbal"])
@@ -112,14 +134,31 @@ def test_ardupilot_with_servo_gimbal_keeps_the_target_in_frame(ardupilot_sitl: S
 def test_ardupilot_fixed_camera_keeps_the_target_in_frame(ardupilot_sitl: SitlProcess, tmp_path: Path) -> None:
     # Before: 17-30 % in frame: the camera fixed at -45 deg looked 12-23 deg further down whenever the vehicle
     # accelerated or cruised (ArduPilot SITL holds 12 deg of tilt at 5 m/s), the target left the top of the image.
-    assert_follows_the_default_scenario(ardupilot_sitl, tmp_path, TUNING / "fixed_camera.toml")
+    # December 18: 93-96 % (a 2-9 m/s limit cycle behind the 6 m/s car), fixed by steering each frame with the pose
+    # at its capture time and the guard's response time of following a ramp.
+    assert_follows_the_default_scenario(
+        ardupilot_sitl, tmp_path, TUNING / "fixed_camera.toml",
+        open_gap="ArduPilot SITL still swings 21-30 m behind the car where the mock swings 23-26 m (1.8-2.8 m "
+                 "against 0.9-1.1 m, measured December 19; docs/sitl.md)")
 
 
-@pytest.mark.xfail(reason="issue 14, open: PX4's SIH quadrotor needs 31 deg of tilt at the car's 6 m/s and flies 10-20 % "
-                          "below its speed command; with a camera fixed for hover and cruise it falls 10-30 m behind "
-                          "(measured: in frame 100 %, distance error 15-20 m against the mock's 7.8 m, 9.8 m before it "
-                          "modelled PX4's PI velocity loop; one of three runs "
-                          "lost the small, distant car at 26 s)", strict=False)
 def test_px4_sih_fixed_camera_keeps_the_target_in_frame(px4_sitl: SitlProcess, tmp_path: Path) -> None:
-    # Before: 17 % in frame (the SIH quadrotor holds 24 deg of tilt at 4.5 m/s).
-    assert_follows_the_default_scenario(px4_sitl, tmp_path, TUNING / "fixed_camera_px4_sih.toml")
+    # Before: 17 % in frame (the SIH quadrotor holds 24 deg of tilt at 4.5 m/s); then in frame but 15-20 m behind
+    # (the mock: 7.8 m), before the pose at capture time and the guard's ramp response time.
+    assert_follows_the_default_scenario(px4_sitl, tmp_path, TUNING / "fixed_camera_px4_sih.toml", personality="px4")
+
+
+@pytest.mark.xfail(reason="issue 14, open: PX4 takes gimbal control itself after its take-off and releases it to "
+                          "nobody (console: 'from 1/191 to 10/1', then 'to 0/0'); when that comes after the link took "
+                          "control, every later GIMBAL_MANAGER_PITCHYAW is DENIED and the camera stays at the horizon "
+                          "(1 run of 5 on December 19: in frame 76 %, lost). The link does not take control again yet",
+                   strict=False)
+@pytest.mark.parametrize("px4_sitl", [True], indirect=True, ids=["gimbal"])
+def test_px4_sih_with_its_gimbal_keeps_the_target_in_frame(px4_sitl: SitlProcess, tmp_path: Path) -> None:
+    # Before: the link took gimbal control with the protocol's "-2 = set itself", which PX4 gives to the autopilot
+    # itself, and streamed GIMBAL_MANAGER_SET_PITCHYAW, which PX4 does not handle: set-up failed ("timed out after
+    # 20 s waiting for the gimbal to reach its start angle").
+    assert_follows_the_default_scenario(
+        px4_sitl, tmp_path, personality="px4",
+        open_gap="PX4 SIH starts 1-2 s later on the accelerating car and falls 9-11 m behind where the mock falls "
+                 "4 m behind (2.3-3.1 m against 1.0-1.2 m, measured December 19; docs/sitl.md)")

@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # Fly `sglafollow replay --connect` of a scenario against a fresh SITL and print the replay's summary.
 #   usage: tools/sitl/measure_replay.sh SETUP OUT [replay options...]
-#   SETUP: ardupilot-gimbal | ardupilot-fixed | px4-sih
+#   SETUP: ardupilot-gimbal | ardupilot-fixed | px4-sih | px4-sih-gimbal
 # Needs ARDUPILOT_SITL (+ ARDUPILOT_SRC) or PX4_SITL (tools/sitl/README.md). The SITL is started from this
 # checkout (python -m sim_replay.flights.sitl_process); REPLAY_PYTHONPATH (default: this checkout) chooses the code
 # that flies, so an older tree can be measured against the same SITL start. PX4 runs as instance 0
 # (system id 1, url udpin:127.0.0.1:14540).
 set -euo pipefail
-SETUP="${1:?setup: ardupilot-gimbal | ardupilot-fixed | px4-sih}"; OUT="${2:?output folder}"; shift 2
+SETUP="${1:?setup: ardupilot-gimbal | ardupilot-fixed | px4-sih | px4-sih-gimbal}"; OUT="${2:?output folder}"; shift 2
 ROOT="$(cd "$(dirname "$0")/../.." && pwd)"
 PY="${PYTHON:-$HOME/venv/bin/python}"
 mkdir -p "$OUT"
@@ -15,6 +15,7 @@ case "$SETUP" in
     ardupilot-gimbal) args=(ardupilot --gimbal) ;;
     ardupilot-fixed)  args=(ardupilot) ;;
     px4-sih)          args=(px4 --instance 0) ;;
+    px4-sih-gimbal)   args=(px4 --instance 0 --gimbal) ;;
     *) echo "error: unknown setup $SETUP" >&2; exit 2 ;;
 esac
 PYTHONPATH="$ROOT" "$PY" -m sim_replay.flights.sitl_process "${args[@]}" --workdir "$OUT/sitl" > "$OUT/sitl.txt" 2>&1 &
