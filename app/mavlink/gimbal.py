@@ -37,6 +37,9 @@ _NAN = float("nan")
 #: GIMBAL_MANAGER_SET_PITCHYAW defines them without flags.
 PX4_PITCHYAW_FLAGS = mav.GIMBAL_MANAGER_FLAGS_ROLL_LOCK | mav.GIMBAL_MANAGER_FLAGS_PITCH_LOCK
 
+#: Least time between two attempts to take gimbal control back (s, ``time.monotonic()``).
+RETAKE_INTERVAL_S = 1.0
+
 
 def _clamp(value: float, low: float, high: float) -> float:
     return max(low, min(high, value))
@@ -59,6 +62,16 @@ class GimbalControl:
         self.in_control = False
         self._angle_target: tuple[float, float] | None = None
         self._angle_time: float | None = None
+        # Who the gimbal manager says is in control (GIMBAL_MANAGER_STATUS; None: not reported since we took it)
+        # and whether it denied a pitch/yaw command since; both written by the link's receive thread.
+        self._primary: tuple[int, int] | None = None
+        self._denied = False
+        self._last_retake_s = -math.inf
+        self._warned_other: tuple[int, int] | None = None
+        #: Times control was taken back after the autopilot took it or gave it to nobody (PX4's navigator does both
+        #: when it neutralises the gimbal), and pitch/yaw commands the gimbal manager denied.
+        self.retakes = 0
+        self.denied_commands = 0
 
     def discover(self) -> str:
         """Choose the protocol (config or discovery) and take control for v2. Returns ``v2``/``legacy``/``none``."""
@@ -107,10 +120,53 @@ class GimbalControl:
         """v2: become primary controller of the gimbal (MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE with this link's own
         system and component id: the "-2 = set itself" of the protocol puts the sender in control on ArduPilot but
         the autopilot itself on PX4, which then denies the link's pitch/yaw commands)."""
-        cfg = self._link.cfg
-        self._link.command(mav.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE,
-                           [cfg.system_id, cfg.component_id, -1, -1, 0, 0, self.cfg.gimbal_device_id])
+        self._link.command(mav.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE, self._configure_params())
+        self._primary, self._denied = None, False
         self.in_control = True
+
+    def _configure_params(self) -> list[float]:
+        cfg = self._link.cfg
+        return [cfg.system_id, cfg.component_id, -1, -1, 0, 0, self.cfg.gimbal_device_id]
+
+    # ------------------------------------------------------------ keeping control (receive thread -> sender)
+    def on_manager_status(self, msg: Any) -> None:
+        """GIMBAL_MANAGER_STATUS from the autopilot (receive thread): who is the primary controller now."""
+        self._primary = (int(msg.primary_control_sysid), int(msg.primary_control_compid))
+
+    def on_pitchyaw_ack(self, result: int) -> None:
+        """COMMAND_ACK of MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW (receive thread): DENIED means another is in control."""
+        if result == mav.MAV_RESULT_DENIED:
+            self.denied_commands += 1
+            self._denied = True
+
+    def _keep_control(self) -> None:
+        """Take gimbal control back (at most every :data:`RETAKE_INTERVAL_S`) when the autopilot took it or left
+        it to nobody: PX4's navigator takes control to neutralise the gimbal after some mode changes and then
+        releases it to 0/0, after which every pitch/yaw command of the link is DENIED. Control that another
+        controller took (a ground station's operator, by its own ids) is left to it, with one warning."""
+        if not self.in_control:
+            return
+        mine = (self._link.cfg.system_id, self._link.cfg.component_id)
+        primary = self._primary
+        if not self._denied and (primary is None or primary == mine):
+            return
+        autopilot = (self._link.cfg.target_system, self._link.cfg.target_component)
+        if primary is not None and primary not in ((0, 0), autopilot, mine):
+            if self._warned_other != primary:
+                self._warned_other = primary
+                log.warning("gimbal: system %d component %d took gimbal control; the link leaves it to them "
+                            "(the follow loop's gimbal commands are denied meanwhile)", *primary)
+            return
+        now = time.monotonic()
+        if now - self._last_retake_s < RETAKE_INTERVAL_S:
+            return
+        self._last_retake_s = now
+        log.info("gimbal: control %s; taking it back",
+                 "denied" if primary is None else f"with system {primary[0]} component {primary[1]}")
+        self._link.command_no_wait(mav.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE, self._configure_params())
+        self._primary, self._denied = None, False
+        self._warned_other = None
+        self.retakes += 1
 
     def release(self) -> None:
         """v2: give up control (-3 = release); no-op for legacy mounts."""
@@ -185,6 +241,7 @@ class GimbalControl:
 
     def _pitchyaw(self, pitch_rad: float, yaw_rad: float, pitch_rate_rad_s: float, yaw_rate_rad_s: float) -> None:
         """v2: angles in the protocol's frame (rad) or rates (rad/s), NaN for the unused pair."""
+        self._keep_control()
         if self._px4:
             self._link.command_no_wait(mav.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
                                        [math.degrees(pitch_rad), math.degrees(yaw_rad), math.degrees(pitch_rate_rad_s),

@@ -491,6 +491,8 @@ class AutopilotLink:
                 return
         if mtype == "COMMAND_ACK":
             if tsys in (cfg.system_id, 0) and tcomp in (cfg.component_id, 0):
+                if msg.command == mav.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW:  # streamed, not waited for
+                    self.gimbal.on_pitchyaw_ack(msg.result)
                 self.commands.on_ack(msg)
             return
         if src != (cfg.target_system, cfg.target_component):
@@ -499,6 +501,8 @@ class AutopilotLink:
             return
         if mtype == "HEARTBEAT" and msg.autopilot == mav.MAV_AUTOPILOT_INVALID:
             return
+        if mtype == "GIMBAL_MANAGER_STATUS":
+            self.gimbal.on_manager_status(msg)
         with self._state_lock:
             new = update_telemetry(self._telemetry, msg)
             if new is not None:

@@ -161,19 +161,27 @@ class CommandHandling:
         sysid, compid = as_int(p[0], -3, 255), as_int(p[1], -3, 255)
         if sysid is None or compid is None or (sysid >= 0 and compid < 0):
             return mav.MAV_RESULT_DENIED
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
         if sysid == -3:
-            self._gimbal_primary = None
+            # release: PX4 only if the sender is the one in control (ArduPilot whoever asks)
+            if self.p.kind is not AutopilotKind.PX4 or self._gimbal_primary == src:
+                self._gimbal_primary = None
         elif sysid == -2:
             # "set itself in control": ArduPilot puts the sender in control, PX4 the autopilot itself (its MAV_SYS_ID
             # and MAV_COMP_ID, for missions), so a companion computer that sends -2 to PX4 is then DENIED
             self._gimbal_primary = ((self.cfg.system_id, self.cfg.component_id) if self.p.kind is AutopilotKind.PX4
-                                    else (msg.get_srcSystem(), msg.get_srcComponent()))
+                                    else src)
         elif sysid >= 0:
             self._gimbal_primary = (sysid, compid)
         return mav.MAV_RESULT_ACCEPTED
 
     def _gimbal_allowed(self, msg: Any) -> bool:
-        return self._gimbal_primary is None or self._gimbal_primary == (msg.get_srcSystem(), msg.get_srcComponent())
+        """ArduPilot takes gimbal commands from anyone; PX4 only from the primary controller (none at boot or
+        after a release: then every pitch/yaw command is DENIED until someone configures themselves in control)."""
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if self.p.kind is AutopilotKind.PX4:
+            return self._gimbal_primary == src
+        return self._gimbal_primary is None or self._gimbal_primary == src
 
     def _gimbal_pitchyaw(self, pitch: float, yaw: float, pitch_rate: float, yaw_rate: float, flags: int) -> None:
         if (self.p.kind is AutopilotKind.PX4 and math.isfinite(pitch)

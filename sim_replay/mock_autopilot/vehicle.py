@@ -205,6 +205,16 @@ class MockAutopilot(CommandHandling, ParameterTable, TelemetryEncoding):
         with self._lock:
             self._apply_gps(ok)
 
+    def neutralise_gimbal(self) -> None:
+        """As PX4's navigator does 250 ms after leaving a mission, a landing or an RTL: take gimbal control, point the
+        gimbal to neutral (level, straight ahead) and release control to nobody (0/0), after which PX4 denies every
+        pitch/yaw command until a controller configures itself in control again."""
+        with self._lock:
+            self._gimbal_primary = (self.cfg.system_id, self.cfg.component_id)
+            self.gimbal.set_angles(0.0, 0.0)
+            self._gimbal_primary = None
+            self.events.append((self.clock.now_s(), "gimbal neutralised, control released"))
+
     def tick(self) -> None:
         """Receive, simulate and transmit once (called by the loop every few milliseconds)."""
         with self._lock:

@@ -10,6 +10,7 @@ from app.mavlink.dialect import mav
 from app.mavlink.camera_tracking import StopTrackingRequest, TrackRectangleRequest, TrackingStatus
 from app.mavlink.config import CameraTrackingConfig, GimbalConfig
 from sim_replay.mock_autopilot import GimbalModelConfig
+from sim_replay.mock_autopilot.config import DEFAULT_TELEMETRY_RATES_HZ
 
 from mavlink_helpers import recv_type, wait_until
 
@@ -61,6 +62,49 @@ def test_px4_gimbal_takes_the_command_not_the_message(harness):
     assert mock._gimbal_primary == (1, 191)
     link.command(mav.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE, [-2, -2, -1, -1, 0, 0, 0])
     assert mock._gimbal_primary == (1, 1)
+
+
+@pytest.mark.parametrize("status_hz", [0.0, 1.0], ids=["by-denial", "by-status"])
+def test_px4_gimbal_control_taken_back_after_px4_released_it(harness, status_hz):
+    # PX4's navigator takes gimbal control, neutralises the gimbal and releases control to nobody (0/0) after some
+    # mode changes; PX4 then DENIES every pitch/yaw command (measured on PX4 SITL: "GIMBAL_MANAGER_PITCHYAW from
+    # 1/191 denied, in control: 0/0", the camera left pointing ahead and the car lost). The link takes control back
+    # on the first denial or GIMBAL_MANAGER_STATUS naming nobody (PX4 streams it at 0.5 Hz), at most once a second,
+    # and the gimbal goes where the loop wants it.
+    rates = dict(DEFAULT_TELEMETRY_RATES_HZ, GIMBAL_MANAGER_STATUS=status_hz)
+    mock, ports = harness.mock("px4", gimbal=GimbalModelConfig(protocol="v2"), telemetry_rates_hz=rates)
+    link = harness.link(ports[0], gimbal=GimbalConfig(protocol="auto", discovery_timeout_s=1.0))
+    assert link.gimbal.protocol == "v2" and mock._gimbal_primary == (1, 191)
+    link.gimbal.set_angles(math.radians(-40), 0.0)
+    wait_until(lambda: abs(mock.gimbal_attitude()[0] - math.radians(-40)) < 0.02, 5, "gimbal at -40 deg")
+    mock.neutralise_gimbal()
+    assert mock._gimbal_primary is None
+    wait_until(lambda: abs(mock.gimbal_attitude()[0]) < 0.02, 5, "gimbal neutral")
+
+    def command_and_check() -> bool:
+        link.gimbal.set_angles(math.radians(-40), 0.0)
+        return abs(mock.gimbal_attitude()[0] - math.radians(-40)) < 0.02
+    wait_until(command_and_check, 5, "gimbal back at -40 deg after the link took control back")
+    assert mock._gimbal_primary == (1, 191)
+    assert 1 <= link.gimbal.retakes <= 3
+    if status_hz == 0.0:
+        assert link.gimbal.denied_commands >= 1
+
+
+def test_gimbal_control_left_to_a_ground_station_that_took_it(harness, caplog):
+    # An operator's ground station (255/190) that configures itself in control keeps it: the link does not fight
+    # it (its commands are denied meanwhile) and says so once.
+    mock, ports = harness.mock("px4", gimbal=GimbalModelConfig(protocol="v2"))
+    link = harness.link(ports[0], gimbal=GimbalConfig(protocol="auto", discovery_timeout_s=1.0))
+    link.command(mav.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE, [255, 190, -1, -1, 0, 0, 0])  # as if the GCS sent it
+    assert mock._gimbal_primary == (255, 190)
+    wait_until(lambda: link.gimbal._primary == (255, 190), 5, "GIMBAL_MANAGER_STATUS naming the ground station")
+    with caplog.at_level("WARNING", logger="app.mavlink.gimbal"):
+        for _ in range(30):
+            link.gimbal.set_angles(math.radians(-40), 0.0)
+            time.sleep(0.05)
+    assert mock._gimbal_primary == (255, 190) and link.gimbal.retakes == 0 and link.gimbal.denied_commands > 0
+    assert sum("took gimbal control" in r.getMessage() for r in caplog.records) == 1
 
 
 def test_px4_gimbal_rates_move_a_horizon_target_that_holds_while_the_vehicle_tilts(harness):
