@@ -394,6 +394,10 @@ def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement
                 if lag > 0:
                     time.sleep(lag)
             _inject(k, t_s, fps, options, mock, link, events, recorder)
+            # The exposure: the pose the camera renders from is read now, so the frame's capture time is now (not
+            # after the rendering, while a real autopilot's telemetry runs on): the loop then pairs the frame with
+            # the very pose it was rendered from (a body-fixed camera pitches by degrees in 50 ms).
+            exposure_s = time.monotonic()
             if mock is not None:
                 pose, speed = _pose_from_mock(mock, placement, control.camera)
             else:
@@ -411,7 +415,7 @@ def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement
                      "visible_fraction": tgt.visible_fraction, "target_ne_m": [tgt.state.north_m, tgt.state.east_m],
                      "vehicle_ne_m": [pose.north_m, pose.east_m], "vehicle_height_m": pose.height_m,
                      "distance_m": dist, "desired_distance_m": desired, "vehicle_speed_m_s": speed}
-            frame = Frame(k, t_s, rendered.image, capture_monotonic_s=time.monotonic(), truth=truth)
+            frame = Frame(k, t_s, rendered.image, capture_monotonic_s=exposure_s, truth=truth)
             if k == 0:
                 if tgt.box_xywh is None:
                     raise UserError(f"scenario {scenario.name}: the target is not visible in the first frame")
