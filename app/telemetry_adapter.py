@@ -31,7 +31,9 @@ def vehicle_telemetry(t: Telemetry, follow_mode: Optional[str], link_timeout_s: 
     """
     pos = t.position_ned_m
     north, east, down = (pos if pos is not None else (_NAN, _NAN, _NAN))
-    height = t.relative_alt_m if t.relative_alt_m is not None else (-down if math.isfinite(down) else _NAN)
+    height = t.height_above_home_m
+    if height is None:
+        height = -down if math.isfinite(down) else _NAN
     return VehicleTelemetry(
         roll_rad=_num(t.roll_rad), pitch_rad=_num(t.pitch_rad), yaw_rad=_num(t.yaw_rad),
         height_agl_m=_num(height), north_m=_num(north), east_m=_num(east), down_m=_num(down),

@@ -133,6 +133,9 @@ class AutopilotLink:
         self.events: "queue.Queue[FollowEvent]" = queue.Queue(maxsize=1000)
         self.sent_setpoints: deque[SentSetpoint] = deque(maxlen=10000)
         self.stream_results: dict[str, str] = {}
+        #: The autopilot's STATUSTEXT messages: (``time.monotonic()`` s, MAV_SEVERITY, text), the last 200; also
+        #: logged (WARNING and worse as warnings), since they carry the reasons of failsafes and refusals.
+        self.statustexts: deque[tuple[float, int, str]] = deque(maxlen=200)
         self.commands = CommandSender(self.send_message, self.encoder, cfg.command_timeout_s, cfg.command_retries)
         self.gimbal = GimbalControl(self, cfg.gimbal)
         self.camera_tracking = CameraTrackingServer(cfg.camera_tracking, cfg.system_id, self._send_as_camera,
@@ -503,6 +506,8 @@ class AutopilotLink:
             return
         if mtype == "GIMBAL_MANAGER_STATUS":
             self.gimbal.on_manager_status(msg)
+        elif mtype == "STATUSTEXT":
+            self._on_statustext(msg)
         with self._state_lock:
             new = update_telemetry(self._telemetry, msg)
             if new is not None:
@@ -518,6 +523,13 @@ class AutopilotLink:
             self._discovered.set()
         if mtype in ("HEARTBEAT", "EXTENDED_SYS_STATE"):
             self._check_abort()
+
+    def _on_statustext(self, msg: Any) -> None:
+        text = msg.text.decode("utf-8", "replace") if isinstance(msg.text, bytes) else str(msg.text)
+        text = text.rstrip("\x00").strip()
+        self.statustexts.append((time.monotonic(), int(msg.severity), text))
+        level = logging.WARNING if msg.severity <= mav.MAV_SEVERITY_WARNING else logging.INFO
+        log.log(level, "autopilot: %s", text)
 
     def _abort_if_link_lost(self) -> bool:
         """While following: if the HEARTBEAT is overdue, brake once (best effort: the uplink may still work

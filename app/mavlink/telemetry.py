@@ -2,7 +2,7 @@
 
 Frames and units: attitude in radians (roll, pitch, yaw from north, clockwise positive); local
 position/velocity NED in metres and m/s; global position in degrees and metres AMSL; relative altitude in
-metres above home (up positive); gimbal pitch/yaw in radians relative to the vehicle body (from
+metres above home (up positive; ``height_above_home_m`` prefers the local position's); gimbal pitch/yaw in radians relative to the vehicle body (from
 GIMBAL_DEVICE_ATTITUDE_STATUS decoded per its flags, see :mod:`app.mavlink.gimbal_attitude`, and rotated into
 the body with the latest attitude; ``gimbal_pitch_horizon_rad`` / ``gimbal_yaw_heading_rad`` keep the
 reported pitch relative to the horizon and yaw relative to the heading). Every group
@@ -53,6 +53,7 @@ class Telemetry:
     home_lat_deg: float | None = None
     home_lon_deg: float | None = None
     home_alt_amsl_m: float | None = None
+    home_down_m: float | None = None
     home_time_s: float | None = None
     landed_state: int | None = None
     extended_state_time_s: float | None = None
@@ -78,6 +79,19 @@ class Telemetry:
         if self.heartbeat_time_s is None:
             return math.inf
         return max(0.0, self.snapshot_time_s - self.heartbeat_time_s)
+
+    @property
+    def height_above_home_m(self) -> float | None:
+        """Height above home (m, up positive): home's local down (HOME_POSITION.z) less the local position's down
+        where both are known, else GLOBAL_POSITION_INT's ``relative_alt_m`` (None without either).
+
+        The local position is the estimator's smooth one; PX4 SIH's relative_alt steps by up to 1.6 m between
+        messages (46 of the 600 frames of a flight) while its local z moves by centimetres: at 25 m and 45 deg of
+        depression every step moved the target 18 px in the image and the ground-plane distance by 6 %."""
+        pos = self.position_ned_m
+        if pos is not None and self.home_down_m is not None:
+            return self.home_down_m - pos[2]
+        return self.relative_alt_m
 
     @property
     def landed_state_name(self) -> str:
@@ -128,8 +142,10 @@ def update_telemetry(t: Telemetry, msg: Any, now_s: float | None = None) -> Tele
         return replace(t, lat_deg=msg.lat / 1e7, lon_deg=msg.lon / 1e7, alt_amsl_m=msg.alt / 1000.0,
                        relative_alt_m=msg.relative_alt / 1000.0, heading_rad=heading, global_position_time_s=now)
     if kind == "HOME_POSITION":
+        # z: home's down in the local frame (NaN from ArduPilot while it has no origin)
+        home_down = float(msg.z) if math.isfinite(msg.z) else None
         return replace(t, home_lat_deg=msg.latitude / 1e7, home_lon_deg=msg.longitude / 1e7,
-                       home_alt_amsl_m=msg.altitude / 1000.0, home_time_s=now)
+                       home_alt_amsl_m=msg.altitude / 1000.0, home_down_m=home_down, home_time_s=now)
     if kind == "EXTENDED_SYS_STATE":
         return replace(t, landed_state=msg.landed_state, extended_state_time_s=now)
     if kind == "GPS_RAW_INT":
