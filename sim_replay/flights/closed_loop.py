@@ -244,8 +244,12 @@ def fly(scenario: Scenario, tracker: Tracker, tracker_name: str, control: Contro
         except LinkError as exc:
             where = f"at {options.connect}" if options.connect is not None else "(the mocked autopilot)"
             raise UserError(f"cannot connect to the vehicle {where}: {exc}") from None
-        take_off(link, mock, scenario)
-        _anchor(placement, link, mock)
+        def before_follow_mode() -> None:
+            _anchor(placement, link, mock)
+            if mock is None:  # now, not once in OFFBOARD: PX4 fails safe after COM_OF_LOSS_T without setpoints
+                _warm_up(tracker, camera, _pose_from_link(link, placement, control.camera))
+
+        take_off(link, mock, scenario, before_follow_mode)
         return _fly_loop(scenario, camera, placement, tracker, tracker_name, control, options, link, mock)
 
 
@@ -270,12 +274,18 @@ def _settled(t: Telemetry, height_m: float) -> bool:
     """True while the vehicle hovers at ``height_m`` (m above home): within :data:`SETTLED_HEIGHT_M` of it and
     slower than :data:`SETTLED_SPEED_M_S` in every axis."""
     v = t.velocity_ned_m_s
-    return (t.relative_alt_m is not None and abs(t.relative_alt_m - height_m) <= SETTLED_HEIGHT_M
+    h = t.height_above_home_m
+    return (h is not None and abs(h - height_m) <= SETTLED_HEIGHT_M
             and v is not None and max(abs(c) for c in v) < SETTLED_SPEED_M_S)
 
 
-def take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scenario) -> None:
-    """Simulation only: follow mode, arm, take off to the scenario height, point the gimbal."""
+def take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scenario,
+             before_follow_mode: Optional[Callable[[], None]] = None) -> None:
+    """Simulation only: arm, take off to the scenario height, point the gimbal, then (PX4) enter the follow mode
+    (ArduPilot's GUIDED comes before arming). ``before_follow_mode`` runs once the vehicle hovers, before PX4's
+    OFFBOARD: anything slow belongs there, since from OFFBOARD on the flight loop must stream setpoints (PX4 SITL
+    failed safe to Return within 1 s of the harness warming its tracker up there, and its navigator then took
+    gimbal control to neutralise the gimbal)."""
     sim = SimulationCommands(link)
     height = scenario.vehicle.height_m
     kind = link.autopilot
@@ -284,7 +294,7 @@ def take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scena
     sim.arm(retry_for_s=90.0)
     sim.takeoff(height)
     pace = mock.cfg.speedup if mock is not None else 1.0
-    sim.wait_until(lambda t: (t.relative_alt_m or 0.0) > height - 0.5, 60.0 + 2 * height / pace)
+    sim.wait_until(lambda t: (t.height_above_home_m or 0.0) > height - 0.5, 60.0 + 2 * height / pace)
     point_gimbal(link, scenario.vehicle.gimbal_pitch_deg, 20.0)
     if kind is AutopilotKind.PX4:
         # PX4 ends its Takeoff mode itself (then Hold); the link offers setpoints only to an airborne vehicle,
@@ -293,6 +303,9 @@ def take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scena
         # PX4 SIH overshoots its take-off altitude by up to 2 m and is still moving when Takeoff ends: settle in Hold
         # first, as a pilot would before handing over (the flight otherwise starts climbing and drifting).
         sim.wait_until(lambda t: _settled(t, height), 30.0 + 10.0 / pace)
+    if before_follow_mode is not None:
+        before_follow_mode()
+    if kind is AutopilotKind.PX4:
         # PX4 accepts OFFBOARD only after setpoints have streamed (> 2 Hz) for about 1 s.
         if mock is not None:  # step the simulated clock so the stream is dense in simulated time
             t = mock.sim_time_s
@@ -333,7 +346,8 @@ def _pose_from_link(link: AutopilotLink, placement: _Placement, camera: CameraCo
     t = link.telemetry
     pos = t.position_ned_m or (0.0, 0.0, -(t.relative_alt_m or 10.0))
     n, e = placement.to_world(pos[0], pos[1])
-    height = max(0.1, t.relative_alt_m if t.relative_alt_m is not None else -pos[2])
+    h = t.height_above_home_m
+    height = max(0.1, h if h is not None else -pos[2])
     yaw = (t.yaw_rad or 0.0) + placement.yaw0
     rate = t.yaw_rate_rad_s or 0.0
     if not link.gimbal.present or camera.mount == "fixed":
@@ -361,8 +375,6 @@ def _fly_loop(scenario: Scenario, camera: SyntheticCamera, placement: _Placement
                             video_path=options.video_path, video_fps=fps)
     loop, recorder = session.loop, session.recorder
     desired = control.follow.desired_distance_m
-    if mock is None:
-        _warm_up(tracker, camera, _pose_from_link(link, placement, control.camera))
     t0_sim = mock.sim_time_s if mock is not None else 0.0
     t0_wall = time.monotonic()
     states: list[str] = []

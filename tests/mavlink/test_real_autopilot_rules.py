@@ -150,3 +150,50 @@ def test_gimbal_angle_commands_go_out_relative_to_the_horizon() -> None:
     # level flight: the frames coincide; nose down 12 degrees: a camera 45 degrees down on the body looks 57 down
     assert horizon_angles(CAM_PITCH, 0.0, 0.0, 0.0) == pytest.approx((CAM_PITCH, 0.0))
     assert horizon_angles(CAM_PITCH, 0.0, 0.0, PITCH)[0] == pytest.approx(CAM_PITCH + PITCH)
+
+
+def test_height_above_home_comes_from_the_local_position_not_the_stepping_relative_alt() -> None:
+    # PX4 SIH's GLOBAL_POSITION_INT.relative_alt stepped by up to 1.6 m between messages while its local z moved
+    # by centimetres: the camera and the ground-plane distance jumped with it (the target 18 px at 25 m).
+    t = Telemetry()
+    assert t.height_above_home_m is None
+    gpi = lambda rel_m: _ENC.global_position_int_encode(0, 473977420, 85455940, 513000, int(rel_m * 1000), 0, 0, 0, 0)
+    t = update_telemetry(t, gpi(25.0), 0.0)
+    assert t.height_above_home_m == pytest.approx(25.0)  # no local position yet: relative_alt
+    # home 0.4 m below the estimator's origin; the vehicle 25.1 m above the origin
+    t = update_telemetry(t, _ENC.home_position_encode(473977420, 85455940, 488000, 0.0, 0.0, 0.4,
+                                                      [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0), 0.0)
+    t = update_telemetry(t, _ENC.local_position_ned_encode(0, 1.0, 2.0, -25.1, 0.0, 0.0, 0.0), 0.0)
+    for rel in (26.6, 24.9, 26.1):  # the steps
+        t = update_telemetry(t, gpi(rel), 0.0)
+        assert t.height_above_home_m == pytest.approx(25.5)
+    # ArduPilot sends NaN for home's local position while it has no origin: relative_alt again
+    t = update_telemetry(t, _ENC.home_position_encode(473977420, 85455940, 488000, math.nan, math.nan, math.nan,
+                                                      [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0), 0.0)
+    assert t.home_down_m is None and t.height_above_home_m == pytest.approx(26.1)
+
+
+def test_the_autopilots_statustext_is_logged_and_kept(harness, caplog) -> None:
+    # The reasons of failsafes and refusals reach the companion computer as STATUSTEXT only: the link logs them
+    # (WARNING and worse as warnings) and keeps the last ones.
+    mock, ports = harness.mock("ardupilot")
+    link = harness.link(ports[0])
+    with caplog.at_level("INFO", logger="app.mavlink.link"):
+        mock.set_gps(False)
+        wait_until(lambda: any("GPS lost" in text for _, _, text in link.statustexts), 5, "the STATUSTEXT")
+    _, severity, text = next(s for s in link.statustexts if "GPS lost" in s[2])
+    assert severity == mav.MAV_SEVERITY_CRITICAL and text == "GPS lost: position estimate invalid"
+    assert any(r.levelname == "WARNING" and "autopilot: GPS lost" in r.getMessage() for r in caplog.records)
+
+
+@pytest.mark.slow
+def test_px4_set_up_runs_the_slow_part_before_offboard(harness) -> None:
+    # PX4 SITL failed safe (Return) when the harness warmed its tracker up after entering OFFBOARD: no setpoint for
+    # COM_OF_LOSS_T, then PX4's navigator neutralised the gimbal and released its control. take_off runs that part
+    # in Hold, before OFFBOARD.
+    mock, ports = harness.mock("px4", gimbal=GimbalModelConfig(protocol="v2"))
+    link = harness.link(ports[0], gimbal=GimbalConfig(protocol="auto", discovery_timeout_s=1.0))
+    modes: list[str] = []
+    take_off(link, mock, load_scenario("straight_road"), lambda: modes.append(link.telemetry.mode))
+    assert modes and modes[0] != "OFFBOARD"
+    wait_until(lambda: link.telemetry.mode == "OFFBOARD" and link.can_command.ok, 5.0, "OFFBOARD after the hook")

@@ -135,11 +135,9 @@ def test_ardupilot_fixed_camera_keeps_the_target_in_frame(ardupilot_sitl: SitlPr
     # Before: 17-30 % in frame: the camera fixed at -45 deg looked 12-23 deg further down whenever the vehicle
     # accelerated or cruised (ArduPilot SITL holds 12 deg of tilt at 5 m/s), the target left the top of the image.
     # December 18: 93-96 % (a 2-9 m/s limit cycle behind the 6 m/s car), fixed by steering each frame with the pose
-    # at its capture time and the guard's response time of following a ramp.
-    assert_follows_the_default_scenario(
-        ardupilot_sitl, tmp_path, TUNING / "fixed_camera.toml",
-        open_gap="ArduPilot SITL still swings 21-30 m behind the car where the mock swings 23-26 m (1.8-2.8 m "
-                 "against 0.9-1.1 m, measured December 19; docs/sitl.md)")
+    # at its capture time and the guard's response time of following a ramp. December 19: 1.8-2.8 m, 2.1-2.6x the
+    # mock's, until the frame's capture time became the moment its pose was read (not after the rendering).
+    assert_follows_the_default_scenario(ardupilot_sitl, tmp_path, TUNING / "fixed_camera.toml")
 
 
 def test_px4_sih_fixed_camera_keeps_the_target_in_frame(px4_sitl: SitlProcess, tmp_path: Path) -> None:
@@ -148,17 +146,14 @@ def test_px4_sih_fixed_camera_keeps_the_target_in_frame(px4_sitl: SitlProcess, t
     assert_follows_the_default_scenario(px4_sitl, tmp_path, TUNING / "fixed_camera_px4_sih.toml", personality="px4")
 
 
-@pytest.mark.xfail(reason="issue 14, open: PX4 takes gimbal control itself after its take-off and releases it to "
-                          "nobody (console: 'from 1/191 to 10/1', then 'to 0/0'); when that comes after the link took "
-                          "control, every later GIMBAL_MANAGER_PITCHYAW is DENIED and the camera stays at the horizon "
-                          "(1 run of 5 on December 19: in frame 76 %, lost). The link does not take control again yet",
-                   strict=False)
 @pytest.mark.parametrize("px4_sitl", [True], indirect=True, ids=["gimbal"])
 def test_px4_sih_with_its_gimbal_keeps_the_target_in_frame(px4_sitl: SitlProcess, tmp_path: Path) -> None:
     # Before: the link took gimbal control with the protocol's "-2 = set itself", which PX4 gives to the autopilot
     # itself, and streamed GIMBAL_MANAGER_SET_PITCHYAW, which PX4 does not handle: set-up failed ("timed out after
-    # 20 s waiting for the gimbal to reach its start angle").
+    # 20 s waiting for the gimbal to reach its start angle"). December 19: PX4's navigator took gimbal control and
+    # released it to nobody, every later pitch/yaw command was DENIED (the link now takes control back); the
+    # camera's height stepped with GLOBAL_POSITION_INT's relative_alt (now the local position's height).
     assert_follows_the_default_scenario(
         px4_sitl, tmp_path, personality="px4",
-        open_gap="PX4 SIH starts 1-2 s later on the accelerating car and falls 9-11 m behind where the mock falls "
-                 "4 m behind (2.3-3.1 m against 1.0-1.2 m, measured December 19; docs/sitl.md)")
+        open_gap="PX4 SIH with its gimbal flew 1.42x the mock's distance error on December 24 (1.37 m against "
+                 "0.97 m), close to the bound; this set-up is not one of issue 14's three (docs/sitl.md)")
