@@ -143,7 +143,11 @@ def test_ardupilot_fixed_camera_keeps_the_target_in_frame(ardupilot_sitl: SitlPr
 def test_px4_sih_fixed_camera_keeps_the_target_in_frame(px4_sitl: SitlProcess, tmp_path: Path) -> None:
     # Before: 17 % in frame (the SIH quadrotor holds 24 deg of tilt at 4.5 m/s); then in frame but 15-20 m behind
     # (the mock: 7.8 m), before the pose at capture time and the guard's ramp response time.
-    assert_follows_the_default_scenario(px4_sitl, tmp_path, TUNING / "fixed_camera_px4_sih.toml", personality="px4")
+    assert_follows_the_default_scenario(
+        px4_sitl, tmp_path, TUNING / "fixed_camera_px4_sih.toml", personality="px4",
+        open_gap="with the height from the local position the mock follows 4.1 m behind and PX4 SIH still 6.0-6.5 m "
+                 "(1.49x and 1.57x, December 24): SIH flies 5.4-5.7 m/s under the framing guard's 5.95 m/s cap "
+                 "where the mock's PI model flies 5.8 and is let to 6-8 m/s (docs/sitl.md)")
 
 
 @pytest.mark.parametrize("px4_sitl", [True], indirect=True, ids=["gimbal"])
