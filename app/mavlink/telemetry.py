@@ -2,7 +2,8 @@
 
 Frames and units: attitude in radians (roll, pitch, yaw from north, clockwise positive); local
 position/velocity NED in metres and m/s; global position in degrees and metres AMSL; relative altitude in
-metres above home (up positive; ``height_above_home_m`` prefers the local position's); gimbal pitch/yaw in radians relative to the vehicle body (from
+metres above home (up positive; ``height_above_home_m`` prefers the local position's); gimbal pitch/yaw in
+radians relative to the vehicle body (from
 GIMBAL_DEVICE_ATTITUDE_STATUS decoded per its flags, see :mod:`app.mavlink.gimbal_attitude`, and rotated into
 the body with the latest attitude; ``gimbal_pitch_horizon_rad`` / ``gimbal_yaw_heading_rad`` keep the
 reported pitch relative to the horizon and yaw relative to the heading). Every group
