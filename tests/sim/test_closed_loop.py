@@ -27,8 +27,13 @@ def _first(states: list[str], wanted: set[str], start: int = 0) -> int:
 def test_vehicle_follows_the_car(straight_road, tmp_path, personality):
     r = flight(straight_road, tmp_path, personality=personality, duration_s=13.0)
     assert r.frames == 195
-    follow = sum(s == "following" for s in r.states) / r.frames
-    assert follow > 0.9, f"following only {follow:.0%} of the flight"
+    # MIL (random sampling inside OpenCV, not seeded) takes from 0.3 s to about 3 s to score 5 frames >= 0.5 on the
+    # standing car (a CI run of December 24: 2.9 s, 78 % of the flight following, everything else as here); once
+    # following, the vehicle keeps following.
+    start = _first(r.states, {"following"}, 0)
+    assert 0 <= start < 4.0 * FPS, f"not following within 4 s (first following frame {start})"
+    follow = sum(s == "following" for s in r.states[start:]) / (r.frames - start)
+    assert follow > 0.95, f"following only {follow:.0%} of the flight after acquisition"
     assert np.mean(r.target_in_frame) > 0.95
     # The car drives about 90 m; the vehicle keeps up: the distance stays bounded and the vehicle is fast.
     d = np.array(r.distances_m)
