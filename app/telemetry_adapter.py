@@ -6,7 +6,6 @@ follow logic holds (it never guesses attitude or position).
 """
 from __future__ import annotations
 
-import math
 from typing import Optional
 
 from app.mavlink.telemetry import Telemetry
@@ -32,8 +31,6 @@ def vehicle_telemetry(t: Telemetry, follow_mode: Optional[str], link_timeout_s: 
     pos = t.position_ned_m
     north, east, down = (pos if pos is not None else (_NAN, _NAN, _NAN))
     height = t.height_above_home_m
-    if height is None:
-        height = -down if math.isfinite(down) else _NAN
     return VehicleTelemetry(
         roll_rad=_num(t.roll_rad), pitch_rad=_num(t.pitch_rad), yaw_rad=_num(t.yaw_rad),
         height_agl_m=_num(height), north_m=_num(north), east_m=_num(east), down_m=_num(down),

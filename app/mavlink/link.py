@@ -509,10 +509,11 @@ class AutopilotLink:
         elif mtype == "STATUSTEXT":
             self._on_statustext(msg)
         with self._state_lock:
-            new = update_telemetry(self._telemetry, msg)
+            received_s = time.monotonic()
+            new = update_telemetry(self._telemetry, msg, received_s)
             if new is not None:
                 self._telemetry = new
-                self._history.add(time.monotonic(), new)
+                self._history.add(received_s, new)
             for w in self._waiters:
                 if w.msg_type == mtype and not w.event.is_set():
                     w.msg = msg

@@ -84,7 +84,8 @@ class Telemetry:
     @property
     def height_above_home_m(self) -> float | None:
         """Height above home (m, up positive): home's local down (HOME_POSITION.z) less the local position's down
-        where both are known, else GLOBAL_POSITION_INT's ``relative_alt_m`` (None without either).
+        where both are known, else GLOBAL_POSITION_INT's ``relative_alt_m``, else the local position's up (None
+        without any of them).
 
         The local position is the estimator's smooth one; PX4 SIH's relative_alt steps by up to 1.6 m between
         messages (46 of the 600 frames of a flight) while its local z moves by centimetres: at 25 m and 45 deg of
@@ -92,7 +93,9 @@ class Telemetry:
         pos = self.position_ned_m
         if pos is not None and self.home_down_m is not None:
             return self.home_down_m - pos[2]
-        return self.relative_alt_m
+        if self.relative_alt_m is not None:
+            return self.relative_alt_m
+        return -pos[2] if pos is not None else None
 
     @property
     def landed_state_name(self) -> str:

@@ -346,8 +346,7 @@ def _pose_from_link(link: AutopilotLink, placement: _Placement, camera: CameraCo
     t = link.telemetry
     pos = t.position_ned_m or (0.0, 0.0, -(t.relative_alt_m or 10.0))
     n, e = placement.to_world(pos[0], pos[1])
-    h = t.height_above_home_m
-    height = max(0.1, h if h is not None else -pos[2])
+    height = max(0.1, t.height_above_home_m if t.height_above_home_m is not None else -pos[2])
     yaw = (t.yaw_rad or 0.0) + placement.yaw0
     rate = t.yaw_rate_rad_s or 0.0
     if not link.gimbal.present or camera.mount == "fixed":

@@ -210,7 +210,6 @@ class MockAutopilot(CommandHandling, ParameterTable, TelemetryEncoding):
         gimbal to neutral (level, straight ahead) and release control to nobody (0/0), after which PX4 denies every
         pitch/yaw command until a controller configures itself in control again."""
         with self._lock:
-            self._gimbal_primary = (self.cfg.system_id, self.cfg.component_id)
             self.gimbal.set_angles(0.0, 0.0)
             self._gimbal_primary = None
             self.events.append((self.clock.now_s(), "gimbal neutralised, control released"))
