@@ -26,13 +26,16 @@ from __future__ import annotations
 import math
 import statistics
 import time
-from dataclasses import asdict, dataclass, field
-from typing import Callable, Optional
+from dataclasses import asdict, dataclass, field, fields
+from typing import TYPE_CHECKING, Callable, Optional, Sequence
 
 from app.mavlink.errors import CommandRejected, LinkError
 from app.mavlink.link import AutopilotLink
 from app.mavlink.modes import AutopilotKind
 from sim_replay.flights.simulation_commands import SimulationCommands, retry_refused
+
+if TYPE_CHECKING:
+    from sim_replay.flights.flight_speed_replay import RecordedFlight
 
 GRAVITY_M_S2 = 9.80665
 #: Sample period of the measured responses (s).
@@ -89,6 +92,32 @@ class Measurement:
         d = asdict(self)
         d["drag_per_s"] = self.drag_per_s
         return d
+
+    @classmethod
+    def from_dict(cls, data: dict, where: str = "measurement") -> "Measurement":
+        """The measurement :meth:`to_dict` wrote (``drag_per_s`` is derived, and ignored); ``ValueError`` naming
+        ``where`` and the field for an unknown field or a value of the wrong type."""
+        if not isinstance(data, dict):
+            raise ValueError(f"{where}: not an object")
+        kinds = {f.name: f for f in fields(cls)}
+        values: dict = {}
+        for key, value in data.items():
+            if key == "drag_per_s":
+                continue
+            if key not in kinds:
+                raise ValueError(f"{where}: unknown field {key!r}")
+            if key == "autopilot" or key == "loss_mode":
+                ok = isinstance(value, str) or (value is None and key == "loss_mode")
+            elif key == "notes":
+                ok = isinstance(value, list) and all(isinstance(n, str) for n in value)
+            elif key == "takeoff_disarmed_refused":
+                ok = value is None or isinstance(value, bool)
+            else:
+                ok = value is None or (isinstance(value, (int, float)) and not isinstance(value, bool))
+            if not ok:
+                raise ValueError(f"{where}: field {key!r} is {value!r}, of the wrong type")
+            values[key] = value
+        return cls(**values)
 
 
 #: Tolerances of :func:`compare`: (absolute, relative) — a pair agrees when within either.
@@ -192,14 +221,52 @@ _MEASURED = {"rise_s": "velocity_rise_s", "steady_m_s": "velocity_steady_m_s", "
              "ramp_lag_s": "ramp_lag_s", "peak_tilt_deg": "peak_tilt_deg", "peak_brake_tilt_deg": "peak_brake_tilt_deg"}
 
 
-def fit_velocity_model(real: Measurement,
-                       plan: CalibrationPlan = CalibrationPlan()) -> Optional[dict[str, float | str]]:
+def _agrees_with(response: VelocityResponse, real: Measurement) -> bool:
+    """Whether a simulated ``response`` agrees with every quantity ``real`` measured, within :data:`TOLERANCES`."""
+    for key, name in _MEASURED.items():
+        want = getattr(real, name)
+        if want is None or not math.isfinite(want):
+            continue
+        got = getattr(response, key)
+        tol_abs, tol_rel = TOLERANCES[name]
+        if not math.isfinite(got) or abs(got - want) > max(tol_abs, tol_rel * abs(want)):
+            return False
+    return True
+
+
+def velocity_model_candidates() -> list[dict[str, float | str]]:
+    """The velocity models :func:`fit_velocity_model` chooses from (DynamicsConfig keys, no drag): ``shaped``
+    (acceleration 1.5-4.5 m/s^2, jerk 2-10 m/s^3, airframe lag 0.05-0.45 s) and ``pi`` (P 1.0-2.4 1/s, I 0.3-0.6
+    1/s^2, D 0-0.4 s, airframe lag 0.1-0.3 s, 45 deg tilt limit)."""
+    candidates: list[dict[str, float | str]] = []
+    for accel in [1.5 + 0.25 * i for i in range(13)]:
+        for jerk in (2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0):
+            for tau in (0.05, 0.1, 0.2, 0.3, 0.45):
+                candidates.append({"velocity_model": "shaped", "velocity_time_constant_s": tau,
+                                   "max_horizontal_accel_m_s2": accel, "velocity_shaping_jerk_m_s3": jerk})
+    for kp in (1.0, 1.4, 1.6, 1.8, 2.0, 2.2, 2.4):
+        for ki in (0.3, 0.35, 0.4, 0.5, 0.6):
+            for kd in (0.0, 0.2, 0.4):
+                for tau in (0.1, 0.2, 0.3):
+                    candidates.append({"velocity_model": "pi", "velocity_time_constant_s": tau,
+                                       "max_horizontal_accel_m_s2": round(GRAVITY_M_S2, 2),
+                                       "velocity_p_gain_per_s": kp, "velocity_i_gain_per_s2": ki,
+                                       "velocity_d_gain_s": kd})
+    return candidates
+
+
+def fit_velocity_model(real: Measurement, plan: CalibrationPlan = CalibrationPlan(),
+                       flights: Sequence["RecordedFlight"] = ()) -> Optional[dict[str, float | str]]:
     """The mock's horizontal velocity model (DynamicsConfig keys) closest to ``real``: the first-order model (time
-    constant = the rise time, steady ratio = the steady speed's), or the best of two grids, ``shaped``
-    (acceleration 1.5-4.5 m/s^2, jerk 2-10 m/s^3, airframe lag 0.05-0.45 s) and ``pi`` (P 1.0-2.0 1/s, I 0.3-0.8
-    1/s^2, airframe lag 0.1-0.4 s, 45 deg tilt limit), all with the measured drag; the one with the least weighted
-    sum of squared relative errors over rise, steady speed, stop, ramp lag and the two peak tilts. None when the
-    rise, the stop or the ramp lag was not measured."""
+    constant = the rise time, steady ratio = the steady speed's) or one of :func:`velocity_model_candidates`, all
+    with the measured drag.
+
+    Without ``flights``: the one with the least weighted sum of squared relative errors over rise, steady speed,
+    stop, ramp lag and the two peak tilts. With ``flights`` (records of the same vehicle's follow flights, see
+    :mod:`.flight_speed_replay`): of the models that agree with every measured quantity within
+    :data:`TOLERANCES`, the one whose speeds, replaying the flights' commands, stay closest to the flown ones (least
+    mean RMS); the least-error model when none agrees. None when the rise, the stop or the ramp lag was not
+    measured."""
     required = (real.velocity_rise_s, real.stop_time_s, real.ramp_lag_s)
     if any(w is None or not math.isfinite(w) or w <= 0.0 for w in required):
         return None
@@ -207,40 +274,37 @@ def fit_velocity_model(real: Measurement,
               if (v := getattr(real, name)) is not None and math.isfinite(v) and abs(v) > 1e-6}
     drag = real.drag_per_s if real.drag_per_s is not None and math.isfinite(real.drag_per_s) else 0.0
 
-    def miss(dynamics: dict[str, float | str]) -> float:
-        got = simulate_velocity_response({**dynamics, "drag_per_s": drag}, plan)
+    def miss(response: VelocityResponse) -> float:
         total = 0.0
         for key, w in wanted.items():
-            g = getattr(got, key)
+            g = getattr(response, key)
             total += _FIT_WEIGHTS[key] * ((g - w) / w) ** 2 if math.isfinite(g) else 1e6
         return total
 
-    best: dict[str, float | str] = {"velocity_model": "first_order",
-                                    "velocity_time_constant_s": round(float(real.velocity_rise_s), 2)}
+    first: dict[str, float | str] = {"velocity_model": "first_order",
+                                     "velocity_time_constant_s": round(float(real.velocity_rise_s), 2)}
     if real.velocity_steady_m_s is not None and math.isfinite(real.velocity_steady_m_s):
-        best["steady_speed_ratio"] = round(min(1.0, real.velocity_steady_m_s / plan.step_speed_m_s), 3)
-    candidates: list[dict[str, float | str]] = []
-    for accel in [1.5 + 0.25 * i for i in range(13)]:
-        for jerk in (2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0):
-            for tau in (0.05, 0.1, 0.2, 0.3, 0.45):
-                candidates.append({"velocity_model": "shaped", "velocity_time_constant_s": tau,
-                                   "max_horizontal_accel_m_s2": accel, "velocity_shaping_jerk_m_s3": jerk})
-    for kp in (1.0, 1.2, 1.4, 1.6, 1.8, 2.0):
-        for ki in (0.3, 0.4, 0.5, 0.6, 0.8):
-            for tau in (0.1, 0.2, 0.3, 0.4):
-                candidates.append({"velocity_model": "pi", "velocity_time_constant_s": tau,
-                                   "max_horizontal_accel_m_s2": round(GRAVITY_M_S2, 2),
-                                   "velocity_p_gain_per_s": kp, "velocity_i_gain_per_s2": ki})
-    best_miss = miss(best)
-    for candidate in candidates:
-        m = miss(candidate)
-        if m < best_miss:
-            best, best_miss = candidate, m
+        first["steady_speed_ratio"] = round(min(1.0, real.velocity_steady_m_s / plan.step_speed_m_s), 3)
+    scored = []
+    for candidate in [first, *velocity_model_candidates()]:
+        response = simulate_velocity_response({**candidate, "drag_per_s": drag}, plan)
+        scored.append((miss(response), candidate, response))
+    best = min(scored, key=lambda s: s[0])[1]
+    agreeing = [c for _, c, r in scored if _agrees_with(r, real)]
+    if flights and agreeing:
+        from sim_replay.flights.flight_speed_replay import replay_on_model
+
+        def flight_rms(candidate: dict[str, float | str]) -> float:
+            runs = [replay_on_model({**candidate, "drag_per_s": drag}, f) for f in flights]
+            return sum(r.rms_m_s for r in runs) / len(runs)
+
+        best = min(agreeing, key=flight_rms)
     return best
 
 
 def mock_dynamics_from(real: Measurement, plan: CalibrationPlan = CalibrationPlan(),
-                       velocity_estimate_lag_s: Optional[float] = None) -> dict[str, float | str]:
+                       velocity_estimate_lag_s: Optional[float] = None,
+                       flights: Sequence["RecordedFlight"] = ()) -> dict[str, float | str]:
     """The mock's dynamics keys that reproduce ``real``, and the control keys that match it; only those measured.
 
     - the target-acceleration lead (``follow.target_accel_feedforward_s``): how late the vehicle flies a ramp (the
@@ -252,7 +316,8 @@ def mock_dynamics_from(real: Measurement, plan: CalibrationPlan = CalibrationPla
       jerk-limited path answers any error above 1.25 m/s with its full 2.5 m/s^2) let ArduPilot tilt the target
       out of a fixed camera's view; half the ramp's lag starved it of speed and it fell behind (flown on the
       latency-faithful mock: in frame 92.8 % at 0.5 s, 100 % from 0.65 s, distance error least at 1.1-1.35 s);
-    - with the ramp, the velocity model :func:`fit_velocity_model` finds.
+    - with the ramp, the velocity model :func:`fit_velocity_model` finds (with ``flights``, the one that also flies
+      those recorded flights' commands closest to the vehicle).
     """
     if velocity_estimate_lag_s is None:
         from control.config import FollowConfig
@@ -263,7 +328,7 @@ def mock_dynamics_from(real: Measurement, plan: CalibrationPlan = CalibrationPla
     if flown_late_s is not None:
         out["framing.velocity_response_s"] = round(flown_late_s + velocity_estimate_lag_s, 2)
         out["follow.target_accel_feedforward_s"] = round(flown_late_s + velocity_estimate_lag_s, 2)
-    fitted = fit_velocity_model(real, plan)
+    fitted = fit_velocity_model(real, plan, flights)
     if fitted is None and real.velocity_rise_s is not None:  # no ramp: the first-order model of the step
         fitted = {"velocity_time_constant_s": round(real.velocity_rise_s, 2)}
     for key, value in (fitted or {}).items():

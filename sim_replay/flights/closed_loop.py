@@ -266,7 +266,10 @@ def _anchor(placement: _Placement, link: AutopilotLink, mock: Optional[MockAutop
 
 
 #: The vehicle counts as hovering (before a flight starts) within these of its height (m) and below this speed (m/s).
-SETTLED_HEIGHT_M = 0.5
+#: PX4's Hold keeps the height Takeoff ended at, and PX4 SIH overshoots its take-off height by 0.2-1.9 m: with 0.5 m
+#: the set-up waited for a height Hold never flies back to (turns, speed_changes: "condition not reached"). The
+#: follow loop flies the rest of the way.
+SETTLED_HEIGHT_M = 2.5
 SETTLED_SPEED_M_S = 0.3
 
 
@@ -302,7 +305,12 @@ def take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scena
         sim.wait_until(lambda t: t.mode != "TAKEOFF", 20.0 + 10.0 / pace)
         # PX4 SIH overshoots its take-off altitude by up to 2 m and is still moving when Takeoff ends: settle in Hold
         # first, as a pilot would before handing over (the flight otherwise starts climbing and drifting).
-        sim.wait_until(lambda t: _settled(t, height), 30.0 + 10.0 / pace)
+        try:
+            sim.wait_until(lambda t: _settled(t, height), 30.0 + 10.0 / pace)
+        except LinkError as exc:
+            t = link.telemetry
+            raise LinkError(f"{exc}: the vehicle did not settle in Hold at {height:.1f} +- {SETTLED_HEIGHT_M} m "
+                            f"(height {t.height_above_home_m} m, velocity {t.velocity_ned_m_s} m/s NED)") from None
     if before_follow_mode is not None:
         before_follow_mode()
     if kind is AutopilotKind.PX4:

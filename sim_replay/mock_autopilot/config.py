@@ -44,8 +44,9 @@ class DynamicsConfig:
       the path with a first-order lag of ``velocity_time_constant_s`` (the time it takes to tilt). A slow ramp is
       then flown about ``accel / jerk`` + ``velocity_time_constant_s`` late, a large step takes about
       ``speed / accel``.
-    - ``pi``, as PX4's offboard velocity control: a thrust acceleration ``P e + I integral(e)`` of the velocity
-      error ``e`` (``velocity_p_gain_per_s``, ``velocity_i_gain_per_s2``; PX4 MPC_XY_VEL_P_ACC, _I_ACC), at most
+    - ``pi``, as PX4's offboard velocity control: a thrust acceleration ``P e + I integral(e) - D a`` of the
+      velocity error ``e`` (``velocity_p_gain_per_s``, ``velocity_i_gain_per_s2``; PX4 MPC_XY_VEL_P_ACC, _I_ACC) and
+      of the vehicle's acceleration ``a`` (``velocity_d_gain_s``; MPC_XY_VEL_D_ACC), at most
       ``max_horizontal_accel_m_s2`` (the tilt limit), reached with the airframe lag ``velocity_time_constant_s``,
       against the drag ``drag_per_s x v``. The drag makes the vehicle fly below its command until the integral
       catches up, and the integral, wound up against the drag, makes it brake slowly.
@@ -68,6 +69,9 @@ class DynamicsConfig:
     takeoff_speed_m_s: float = 1.5
     land_speed_m_s: float = 0.7
     default_takeoff_alt_m: float = 2.5
+    #: How far past its take-off altitude the vehicle climbs before the take-off ends (m); it then holds there (PX4's
+    #: Hold keeps the height Takeoff ended at: PX4 SIH 0.2-1.9 m over, ArduPilot SITL 0.01 m).
+    takeoff_overshoot_m: float = 0.0
     #: Linear drag (1/s): at steady horizontal speed v the airframe holds a tilt of atan(drag_per_s * v / g)
     #: against it (``pi``: it also slows the vehicle).
     drag_per_s: float = 0.0
@@ -79,6 +83,9 @@ class DynamicsConfig:
     velocity_p_gain_per_s: float = 1.8
     #: ``pi``: integral gain, thrust acceleration per m of integrated velocity error (1/s^2).
     velocity_i_gain_per_s2: float = 0.4
+    #: ``pi``: derivative gain, thrust acceleration taken off per m/s^2 of the vehicle's own acceleration (s; PX4
+    #: MPC_XY_VEL_D_ACC, default 0.2): it damps the loop and slows the rise.
+    velocity_d_gain_s: float = 0.0
 
     def __post_init__(self) -> None:
         if self.velocity_model not in VELOCITY_MODELS:
@@ -88,20 +95,22 @@ class DynamicsConfig:
 
 
 #: Dynamics that reproduce each autopilot's SITL build, measured by ``sglafollow calibrate-mock``
-#: (docs/mock_calibration.md): ArduPilot Copter 4.7 SITL (quad) and PX4 SITL with the SIH quadrotor.
+#: (docs/sitl.md): ArduPilot Copter 4.7 SITL (quad) and PX4 SITL with the SIH quadrotor.
 CALIBRATED_DYNAMICS: dict[str, dict[str, float | str]] = {
     # ArduPilot: the shaped model with its own defaults (WPNAV_ACCEL 2.5 m/s^2, PSC_JERK_XY 5 m/s^3) and 0.12 s of
     # airframe lag: SITL 1.61 s rise, 2.27 s stop, 0.65 s behind a 1.5 m/s^2 ramp; this model 1.62, 2.32, 0.63.
     # (The first-order model that matched the step, 1.3 s, lagged the ramp by 1.2 s.)
     "ardupilot": {"velocity_model": "shaped", "velocity_time_constant_s": 0.12, "max_horizontal_accel_m_s2": 2.5, "velocity_shaping_jerk_m_s3": 5.0,
                   "drag_per_s": 0.40, "yaw_rate_time_constant_s": 0.3},
-    # PX4 SIH: the PI velocity loop against drag (calibrate-mock's fit: P 1.6 1/s, I 0.5 1/s^2, 0.1 s airframe lag,
-    # 45 deg tilt limit): SITL 1.11 s rise, 4.46 m/s after 10 s at 5, 34 deg peak tilt, 4.9 s to stop, 16 deg
-    # braking tilt, 0.96 s behind the ramp; this model 0.88, 4.76, 35, 5.2, 13, 0.93. (The first-order model stopped
-    # in 2.0 s with 3 deg of braking tilt: it hid how long PX4 takes to stop.)
-    "px4": {"velocity_model": "pi", "velocity_time_constant_s": 0.1, "max_horizontal_accel_m_s2": 9.81,
-            "velocity_p_gain_per_s": 1.6, "velocity_i_gain_per_s2": 0.5, "drag_per_s": 0.94,
-            "yaw_rate_time_constant_s": 0.45},
+    # PX4 SIH: PX4's velocity loop (P e + I integral(e) - D a) against SIH's linear drag (SIH_KDV 1 N per m/s on its
+    # 1 kg: 0.98 1/s measured). Fitted by calibrate-mock with three SIH follow flights (speed_changes, stop_and_go,
+    # turns; the default scenario held out): of the models that agree with the step table, the one that flies those
+    # flights' commands closest to SIH: P 2.0 1/s, I 0.4 1/s^2, D 0.2 s (PX4's own MPC_XY_VEL_*_ACC are 1.8, 0.4,
+    # 0.2), 0.2 s airframe lag; speed rms 0.21-0.30 m/s over the flights (the earlier P 1.6 / I 0.5 / D 0 / 0.1 s
+    # fit of the table alone: 0.23-0.42, flying 0.15-0.29 m/s faster than SIH). Take-off overshoot: SIH 0.2-1.9 m.
+    "px4": {"velocity_model": "pi", "velocity_time_constant_s": 0.2, "max_horizontal_accel_m_s2": 9.81,
+            "velocity_p_gain_per_s": 2.0, "velocity_i_gain_per_s2": 0.4, "velocity_d_gain_s": 0.2, "drag_per_s": 0.98,
+            "yaw_rate_time_constant_s": 0.45, "takeoff_overshoot_m": 1.0},
 }
 
 

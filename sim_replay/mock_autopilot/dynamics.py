@@ -56,6 +56,8 @@ class MultirotorModel:
         #: ``pi``: the velocity error's integral term and the airframe's thrust acceleration (m/s^2, north, east).
         self.integral_accel_ne_m_s2 = [0.0, 0.0]
         self.thrust_accel_ne_m_s2 = [0.0, 0.0]
+        #: ``pi``: the vehicle's horizontal acceleration at the last step (m/s^2, north, east), the D term's input.
+        self.accel_ne_m_s2 = [0.0, 0.0]
 
     def set_target(self, velocity_ned_m_s: tuple[float, float, float], yaw_rate_rad_s: float) -> None:
         """Set the velocity (NED, m/s) and yaw rate (rad/s) to track; clamped to the airframe limits."""
@@ -124,6 +126,7 @@ class MultirotorModel:
             self.path_accel_ne_m_s2 = [0.0, 0.0]
             self.integral_accel_ne_m_s2 = [0.0, 0.0]
             self.thrust_accel_ne_m_s2 = [0.0, 0.0]
+            self.accel_ne_m_s2 = [0.0, 0.0]
         # tilt = the thrust direction that gives the acceleration plus the drag at the current velocity
         fwd, right = ned_to_body_xy(an + c.drag_per_s * v[0], ae + c.drag_per_s * v[1], s.yaw_rad)
         s.pitch_rad = -math.atan2(fwd, GRAVITY_M_S2)
@@ -162,12 +165,12 @@ class MultirotorModel:
         return the vehicle's acceleration (m/s^2, north, east): thrust less drag."""
         c = self.cfg
         v = self.state.velocity_ned_m_s
-        integral, thrust = self.integral_accel_ne_m_s2, self.thrust_accel_ne_m_s2
+        integral, thrust, accel = self.integral_accel_ne_m_s2, self.thrust_accel_ne_m_s2, self.accel_ne_m_s2
         if not armed:
-            integral[0] = integral[1] = thrust[0] = thrust[1] = 0.0
+            integral[0] = integral[1] = thrust[0] = thrust[1] = accel[0] = accel[1] = 0.0
             return 0.0, 0.0
         err = (target[0] - v[0], target[1] - v[1])
-        want = [c.velocity_p_gain_per_s * err[i] + integral[i] for i in range(2)]
+        want = [c.velocity_p_gain_per_s * err[i] + integral[i] - c.velocity_d_gain_s * accel[i] for i in range(2)]
         size = math.hypot(*want)
         if size > c.max_horizontal_accel_m_s2:  # the tilt limit; the integral stops growing against it
             want = [w * c.max_horizontal_accel_m_s2 / size for w in want]
@@ -177,7 +180,8 @@ class MultirotorModel:
         tau = max(c.velocity_time_constant_s, dt)
         for i in range(2):
             thrust[i] += (want[i] - thrust[i]) * dt / tau
-        return thrust[0] - c.drag_per_s * v[0], thrust[1] - c.drag_per_s * v[1]
+            accel[i] = thrust[i] - c.drag_per_s * v[i]
+        return accel[0], accel[1]
 
 
 @dataclass
