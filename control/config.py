@@ -99,8 +99,9 @@ class FramingConfig:
 
     A multirotor tilts to accelerate and to hold speed against drag; with a camera fixed to the body that tilt
     moves the view. The guard predicts the nose-down tilt of a forward speed command ``v_sp`` at forward speed
-    ``v`` as ``atan((a + drag_per_s * v) / g)`` with ``a = (v_sp - v) / velocity_response_s`` and keeps it
-    within the tilt that moves the target's box to ``margin_deg`` inside the top or bottom image edge.
+    ``v`` as ``atan((a + drag_per_s * v) / (g + vertical_drag_per_s * w))`` with ``a = (v_sp - v) /
+    velocity_response_s`` at climb rate ``w`` and keeps it within the tilt that moves the target's box to
+    ``margin_deg`` inside the top or bottom image edge.
     """
 
     enabled: bool = param(True, "-", "Bound the forward speed command with a fixed camera (no effect with a gimbal).")
@@ -117,6 +118,12 @@ class FramingConfig:
     drag_per_s: float = param(
         0.45, "1/s", "Linear drag of the airframe: at steady forward speed v it holds a nose-down tilt of "
         "atan(drag_per_s * v / g) (ArduPilot Copter SITL: 0.43, measured by `sglafollow calibrate-mock`).",
+        ge=0.0, le=5.0,
+    )
+    vertical_drag_per_s: float = param(
+        0.0, "1/s", "Linear drag on the vertical speed: climbing at w m/s the airframe needs g + this * w of vertical "
+        "thrust, so it holds a forward speed with less tilt than level (PX4 SIH: about 1, its drag acts on all three "
+        "axes; measured by `sglafollow calibrate-mock`'s climbing cruise). 0 = the tilt model ignores the climb.",
         ge=0.0, le=5.0,
     )
     max_tilt_deg: float = param(

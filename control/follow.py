@@ -388,7 +388,8 @@ class Follower:
         vx, vy = self.speed.update(geometry, dt, blend_scale, ff_speed, desired, target_forward, ratio)
         framing = self.fixed_camera and self.config.framing.enabled
         # the tilt budget of the target's box now (fixed camera), for the forward speed and the height offset
-        self.last_framing = (framing_bound(self.config.framing, box, cam, telemetry.pitch_rad, vehicle_forward_m_s)
+        self.last_framing = (framing_bound(self.config.framing, box, cam, telemetry.pitch_rad, vehicle_forward_m_s,
+                                           self.vehicle_motion.climb_rate_m_s)
                              if framing else None)
         offset = self.framing_height.update(self.last_framing, dt) if framing else 0.0
         vz = self.height.update(telemetry.height_agl_m, dt, scale, offset)

@@ -8,7 +8,10 @@ Model (pitch positive nose-up, as in telemetry; tilt ``delta = -pitch`` positive
 
 * the autopilot's velocity loop answers a forward speed command ``v_sp`` at forward speed ``v`` with an
   acceleration ``a = (v_sp - v) / velocity_response_s``;
-* the airframe then holds a nose-down tilt ``delta = atan((a + drag_per_s * v) / g)``;
+* the airframe then holds a nose-down tilt ``delta = atan((a + drag_per_s * v) / (g + vertical_drag_per_s * w))``
+  at climb rate ``w`` (m/s, up positive): climbing against a vertical drag takes more vertical thrust, and the same
+  horizontal force then comes with less tilt (a guard that ignored it read PX4 SIH's smaller tilt while climbing as
+  braking, and held the speed back);
 * tilting by ``d`` moves the image content by ``d`` vertically (up for nose-down).
 
 The box's top edge at ``e_top`` (rad below the optical axis, negative above it) may move up to ``margin_deg``
@@ -54,14 +57,22 @@ class FramingBound:
         return min(max(vx_m_s, self.min_m_s), self.max_m_s)
 
 
-def steady_tilt_rad(accel_m_s2: float, speed_m_s: float, drag_per_s: float) -> float:
+def vertical_thrust_m_s2(climb_rate_m_s: float, vertical_drag_per_s: float) -> float:
+    """Vertical thrust acceleration (m/s^2) that holds a climb of ``climb_rate_m_s`` (m/s, up positive) against a
+    vertical drag ``vertical_drag_per_s`` (1/s): ``g + drag x w``, at least ``g / 2``."""
+    return max(0.5 * GRAVITY_M_S2, GRAVITY_M_S2 + vertical_drag_per_s * climb_rate_m_s)
+
+
+def steady_tilt_rad(accel_m_s2: float, speed_m_s: float, drag_per_s: float, climb_rate_m_s: float = 0.0,
+                    vertical_drag_per_s: float = 0.0) -> float:
     """Nose-down tilt (rad) of a multirotor accelerating at ``accel_m_s2`` (m/s^2, forward) at ``speed_m_s``
-    (m/s, forward) against linear drag ``drag_per_s`` (1/s)."""
-    return math.atan2(accel_m_s2 + drag_per_s * speed_m_s, GRAVITY_M_S2)
+    (m/s, forward) against linear drag ``drag_per_s`` (1/s), climbing at ``climb_rate_m_s`` (m/s, up positive)
+    against ``vertical_drag_per_s`` (1/s)."""
+    return math.atan2(accel_m_s2 + drag_per_s * speed_m_s, vertical_thrust_m_s2(climb_rate_m_s, vertical_drag_per_s))
 
 
 def framing_bound(config: FramingConfig, box_xywh: BoxXYWH, intrinsics: CameraIntrinsics, pitch_rad: float,
-                  forward_speed_m_s: float) -> FramingBound | None:
+                  forward_speed_m_s: float, climb_rate_m_s: float = 0.0) -> FramingBound | None:
     """The forward speed range that keeps ``box_xywh`` (pixels) in frame, or ``None`` when the box is taller than
     the allowed window (no tilt keeps it inside: the guard does not constrain).
 
@@ -71,6 +82,7 @@ def framing_bound(config: FramingConfig, box_xywh: BoxXYWH, intrinsics: CameraIn
         intrinsics: the camera (pixels).
         pitch_rad: the vehicle's pitch now (rad, nose-up positive).
         forward_speed_m_s: the vehicle's speed along its yaw-aligned forward axis now (m/s).
+        climb_rate_m_s: the vehicle's vertical speed now (m/s, up positive).
     """
     x, y, w, h = box_xywh
     cx = x + w / 2.0
@@ -88,8 +100,9 @@ def framing_bound(config: FramingConfig, box_xywh: BoxXYWH, intrinsics: CameraIn
     tilt_min = min(max(tilt_now - room_up, -cap), cap)
     drag = config.drag_per_s * forward_speed_m_s
     tau = config.velocity_response_s
-    a_max = max(0.0, GRAVITY_M_S2 * math.tan(tilt_max) - drag)  # never brake for framing (see the module doc)
-    a_min = min(0.0, GRAVITY_M_S2 * math.tan(tilt_min) - drag)  # never speed up for framing
+    up = vertical_thrust_m_s2(climb_rate_m_s, config.vertical_drag_per_s)
+    a_max = max(0.0, up * math.tan(tilt_max) - drag)  # never brake for framing (see the module doc)
+    a_min = min(0.0, up * math.tan(tilt_min) - drag)  # never speed up for framing
     return FramingBound(forward_speed_m_s + tau * a_min, forward_speed_m_s + tau * a_max, room_down, room_up)
 
 

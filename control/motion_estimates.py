@@ -36,42 +36,46 @@ def _blend(old: float, new: float, dt_s: float, tau_s: float) -> float:
 
 
 class VehicleMotion:
-    """Vehicle velocity north/east (m/s) and yaw rate (rad/s) from telemetry differences, low-passed."""
+    """Vehicle velocity north/east and climb rate (m/s, up positive) and yaw rate (rad/s) from telemetry
+    differences, low-passed."""
 
     def __init__(self, tau_s: float = VEHICLE_VELOCITY_TAU_S) -> None:
         self.tau_s = float(tau_s)
         self.reset()
 
     def reset(self) -> None:
-        self._sample: tuple[float, float, float, float] | None = None  # t, north, east, yaw
+        self._sample: tuple[float, float, float, float, float] | None = None  # t, north, east, down, yaw
         self.velocity_ne_m_s = (0.0, 0.0)
+        self.climb_rate_m_s = 0.0
         self.yaw_rate_rad_s = 0.0
 
     def update(self, t_s: float, telemetry: VehicleTelemetry) -> None:
         """Take the telemetry of step ``t_s`` (s)."""
-        n, e, yaw = telemetry.north_m, telemetry.east_m, telemetry.yaw_rad
+        n, e, d, yaw = telemetry.north_m, telemetry.east_m, telemetry.down_m, telemetry.yaw_rad
         if self._sample is None:
-            self._sample = (t_s, n, e, yaw)
+            self._sample = (t_s, n, e, d, yaw)
             return
-        t0, n0, e0, yaw0 = self._sample
+        t0, n0, e0, d0, yaw0 = self._sample
         dt = t_s - t0
         if dt <= 0.0:
             return
-        moved = (n, e, yaw) != (n0, e0, yaw0)
+        moved = (n, e, d, yaw) != (n0, e0, d0, yaw0)
         if not moved and dt < MAX_SAMPLE_GAP_S:
             return  # the telemetry has not updated yet: keep the estimate
         if dt > MAX_SAMPLE_GAP_S:
-            self.velocity_ne_m_s, self.yaw_rate_rad_s = (0.0, 0.0), 0.0
-            raw_n = raw_e = raw_yaw = 0.0
+            self.velocity_ne_m_s, self.climb_rate_m_s, self.yaw_rate_rad_s = (0.0, 0.0), 0.0, 0.0
+            raw_n = raw_e = raw_up = raw_yaw = 0.0
             if moved:  # too long ago to differentiate: restart from this sample
-                self._sample = (t_s, n, e, yaw)
+                self._sample = (t_s, n, e, d, yaw)
                 return
         else:
-            raw_n, raw_e, raw_yaw = (n - n0) / dt, (e - e0) / dt, wrap_angle_rad(yaw - yaw0) / dt
+            raw_n, raw_e, raw_up = (n - n0) / dt, (e - e0) / dt, (d0 - d) / dt
+            raw_yaw = wrap_angle_rad(yaw - yaw0) / dt
         vn, ve = self.velocity_ne_m_s
         self.velocity_ne_m_s = (_blend(vn, raw_n, dt, self.tau_s), _blend(ve, raw_e, dt, self.tau_s))
+        self.climb_rate_m_s = _blend(self.climb_rate_m_s, raw_up, dt, self.tau_s)
         self.yaw_rate_rad_s = _blend(self.yaw_rate_rad_s, raw_yaw, dt, self.tau_s)
-        self._sample = (t_s, n, e, yaw)
+        self._sample = (t_s, n, e, d, yaw)
 
     def body_velocity_m_s(self, yaw_rad: float) -> tuple[float, float]:
         """The estimated velocity in the yaw-aligned body frame ``(forward, right)``, m/s."""

@@ -22,6 +22,19 @@ from app.mavlink.geometry import quaternion_to_euler
 from app.mavlink.gimbal_attitude import GimbalAttitude, body_relative_angles, decode_attitude_status, horizon_angles
 from app.mavlink.modes import AutopilotKind, decode_heartbeat
 
+#: A HOME_POSITION this far (m, horizontally) from the last one is a new home (its height reference is taken).
+HOME_MOVED_M = 1.0
+
+
+def _within_m(lat0: float | None, lon0: float | None, lat1: float, lon1: float, distance_m: float) -> bool:
+    """Whether two positions (degrees) lie within ``distance_m`` of each other horizontally (equirectangular)."""
+    if lat0 is None or lon0 is None:
+        return False
+    north = math.radians(lat1 - lat0) * 6371000.0
+    east = math.radians(lon1 - lon0) * 6371000.0 * math.cos(math.radians(lat0))
+    return math.hypot(north, east) <= distance_m
+
+
 LANDED_STATE_NAMES = {0: "UNDEFINED", 1: "ON_GROUND", 2: "IN_AIR", 3: "TAKEOFF", 4: "LANDING"}
 
 
@@ -89,7 +102,9 @@ class Telemetry:
 
         The local position is the estimator's smooth one; PX4 SIH's relative_alt steps by up to 1.6 m between
         messages (46 of the 600 frames of a flight) while its local z moves by centimetres: at 25 m and 45 deg of
-        depression every step moved the target 18 px in the image and the ground-plane distance by 6 %."""
+        depression every step moved the target 18 px in the image and the ground-plane distance by 6 %. Home's
+        down is the one it had when the vehicle armed (see :func:`update_telemetry`): PX4 re-sends it with the
+        same noise while armed."""
         pos = self.position_ned_m
         if pos is not None and self.home_down_m is not None:
             return self.home_down_m - pos[2]
@@ -148,7 +163,14 @@ def update_telemetry(t: Telemetry, msg: Any, now_s: float | None = None) -> Tele
     if kind == "HOME_POSITION":
         # z: home's down in the local frame (NaN from ArduPilot while it has no origin)
         home_down = float(msg.z) if math.isfinite(msg.z) else None
-        return replace(t, home_lat_deg=msg.latitude / 1e7, home_lon_deg=msg.longitude / 1e7,
+        lat, lon = msg.latitude / 1e7, msg.longitude / 1e7
+        if (t.armed and home_down is not None and t.home_down_m is not None
+                and _within_m(t.home_lat_deg, t.home_lon_deg, lat, lon, HOME_MOVED_M)):
+            # Armed, and home has not moved: keep the height reference. PX4 re-sends home's altitude (and its local
+            # z with it) with the estimator's altitude noise once armed: +-1 m every 2 s on SIH, which stepped the
+            # height above home, the synthetic camera and the ground-plane distance with it.
+            home_down = t.home_down_m
+        return replace(t, home_lat_deg=lat, home_lon_deg=lon,
                        home_alt_amsl_m=msg.altitude / 1000.0, home_down_m=home_down, home_time_s=now)
     if kind == "EXTENDED_SYS_STATE":
         return replace(t, landed_state=msg.landed_state, extended_state_time_s=now)

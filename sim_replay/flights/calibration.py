@@ -11,6 +11,8 @@ a vehicle standing on the ground, in real time, and measures (units in the names
    then a forward velocity ramp at ``ramp_accel_m_s2`` up to ``step_speed_m_s``: how late the flown speed passes
    half the ramp's speed (the lag a steadily accelerating target costs; a first-order autopilot lags by its rise
    time, ArduPilot's jerk-limited path by about ``accel / jerk`` + its tracking lag, which one step cannot tell);
+   then, at that speed, a climb at ``climb_rate_m_s``: the tilt that holds the speed while climbing (smaller than
+   level when a vertical drag takes more vertical thrust: ``vertical_drag_per_s``);
 4. a yaw-rate step to ``yaw_rate_deg_s``: 63 % rise time, steady rate;
 5. with a gimbal: a pitch angle step from the start angle: time to within 2 deg;
 6. setpoint loss at speed: time until the vehicle has stopped (< 0.5 m/s) after the last setpoint, and the mode
@@ -51,6 +53,8 @@ class CalibrationPlan:
     step_hold_s: float = 10.0
     stop_hold_s: float = 6.0
     ramp_accel_m_s2: float = 1.5
+    climb_rate_m_s: float = 1.5
+    climb_hold_s: float = 6.0
     yaw_rate_deg_s: float = 30.0
     yaw_hold_s: float = 4.0
     gimbal_start_deg: float = -45.0
@@ -74,6 +78,9 @@ class Measurement:
     stop_time_s: Optional[float] = None
     peak_brake_tilt_deg: Optional[float] = None
     ramp_lag_s: Optional[float] = None
+    climb_speed_m_s: Optional[float] = None
+    climb_rate_measured_m_s: Optional[float] = None
+    climb_tilt_deg: Optional[float] = None
     yaw_rise_s: Optional[float] = None
     yaw_steady_deg_s: Optional[float] = None
     gimbal_step_s: Optional[float] = None
@@ -88,9 +95,22 @@ class Measurement:
             return None
         return GRAVITY_M_S2 * math.tan(math.radians(self.cruise_tilt_deg)) / self.velocity_steady_m_s
 
+    @property
+    def vertical_drag_per_s(self) -> Optional[float]:
+        """Linear drag on the vertical speed (1/s), from the smaller tilt that holds the cruise speed while climbing:
+        level, ``g tan(cruise tilt) = drag x v``; climbing at ``w``, ``(g + k w) tan(climb tilt) = drag x v_climb``."""
+        drag = self.drag_per_s
+        if (drag is None or self.climb_tilt_deg is None or self.climb_speed_m_s is None
+                or not self.climb_rate_measured_m_s or self.climb_rate_measured_m_s < 0.3
+                or self.climb_tilt_deg <= 1.0):
+            return None
+        up = drag * self.climb_speed_m_s / math.tan(math.radians(self.climb_tilt_deg))
+        return (up - GRAVITY_M_S2) / self.climb_rate_measured_m_s
+
     def to_dict(self) -> dict:
         d = asdict(self)
         d["drag_per_s"] = self.drag_per_s
+        d["vertical_drag_per_s"] = self.vertical_drag_per_s
         return d
 
     @classmethod
@@ -102,7 +122,7 @@ class Measurement:
         kinds = {f.name: f for f in fields(cls)}
         values: dict = {}
         for key, value in data.items():
-            if key == "drag_per_s":
+            if key in ("drag_per_s", "vertical_drag_per_s"):
                 continue
             if key not in kinds:
                 raise ValueError(f"{where}: unknown field {key!r}")
@@ -131,6 +151,7 @@ TOLERANCES: dict[str, tuple[float, float]] = {
     "stop_time_s": (0.6, 0.25),
     "peak_brake_tilt_deg": (4.0, 0.2),
     "ramp_lag_s": (0.2, 0.25),
+    "climb_tilt_deg": (2.0, 0.0),
     "yaw_rise_s": (0.2, 0.3),
     "yaw_steady_deg_s": (2.0, 0.0),
     "gimbal_step_s": (0.5, 0.3),
@@ -336,6 +357,10 @@ def mock_dynamics_from(real: Measurement, plan: CalibrationPlan = CalibrationPla
     if real.drag_per_s is not None:
         out["dynamics.drag_per_s"] = round(real.drag_per_s, 3)
         out["framing.drag_per_s"] = round(real.drag_per_s, 3)
+    if real.vertical_drag_per_s is not None:
+        vertical = round(max(0.0, real.vertical_drag_per_s), 3)
+        out["dynamics.vertical_drag_per_s"] = vertical
+        out["framing.vertical_drag_per_s"] = vertical
     if real.peak_tilt_deg is not None and out.get("dynamics.velocity_model", "first_order") == "first_order":
         out["dynamics.max_horizontal_accel_m_s2"] = round(GRAVITY_M_S2 * math.tan(math.radians(real.peak_tilt_deg)), 2)
     if real.yaw_rise_s is not None:
@@ -368,16 +393,17 @@ def _forward_speed(link: AutopilotLink) -> float:
 
 
 def _hold(link: AutopilotLink, duration_s: float, vx: float | Callable[[float], float], yaw_rate: float,
-          sample: Callable[[float], None]) -> None:
-    """Stream a body-velocity setpoint (forward ``vx`` m/s, or ``vx(t)`` for a changing one; ``yaw_rate`` rad/s)
-    for ``duration_s``, calling ``sample(t)`` every :data:`SAMPLE_S` with the time since the start (s)."""
+          sample: Callable[[float], None], vz: float = 0.0) -> None:
+    """Stream a body-velocity setpoint (forward ``vx`` m/s, or ``vx(t)`` for a changing one; down ``vz`` m/s;
+    ``yaw_rate`` rad/s) for ``duration_s``, calling ``sample(t)`` every :data:`SAMPLE_S` with the time since the
+    start (s)."""
     command = vx if callable(vx) else (lambda t: vx)
     t0 = time.monotonic()
     while True:
         t = time.monotonic() - t0
         if t >= duration_s:
             return
-        if not link.send_velocity_body(command(t), 0.0, 0.0, yaw_rate):
+        if not link.send_velocity_body(command(t), 0.0, vz, yaw_rate):
             raise LinkError(f"setpoint refused: {link.can_command.reason}")
         sample(t)
         time.sleep(SAMPLE_S)
@@ -470,6 +496,22 @@ def measure(link: AutopilotLink, plan: CalibrationPlan = CalibrationPlan(),
     speed.clear(), tilt.clear()
     _hold(link, _ramp_duration_s(plan), _ramp_command(plan), 0.0, sample_motion)
     m.ramp_lag_s = _ramp_lag_s(speed, plan)
+
+    log("climbing cruise")
+    speed.clear(), tilt.clear()
+    heights: list[tuple[float, float]] = []
+
+    def sample_climb(t: float) -> None:
+        sample_motion(t)
+        h = link.telemetry.height_above_home_m
+        heights.append((t, h if h is not None else math.nan))
+
+    _hold(link, plan.climb_hold_s, plan.step_speed_m_s, 0.0, sample_climb, vz=-plan.climb_rate_m_s)
+    tail = [(t, h) for t, h in heights if t >= plan.climb_hold_s - 2.0 and math.isfinite(h)]
+    if len(tail) >= 2 and tail[-1][0] > tail[0][0]:
+        m.climb_rate_measured_m_s = (tail[-1][1] - tail[0][1]) / (tail[-1][0] - tail[0][0])
+        m.climb_speed_m_s = _tail_mean(speed, plan.climb_hold_s - 2.0)
+        m.climb_tilt_deg = _tail_mean(tilt, plan.climb_hold_s - 2.0)
     _hold(link, plan.stop_hold_s, 0.0, 0.0, lambda t: None)
 
     log("yaw-rate step")

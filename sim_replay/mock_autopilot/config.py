@@ -75,6 +75,11 @@ class DynamicsConfig:
     #: Linear drag (1/s): at steady horizontal speed v the airframe holds a tilt of atan(drag_per_s * v / g)
     #: against it (``pi``: it also slows the vehicle).
     drag_per_s: float = 0.0
+    #: Linear drag on the vertical speed (1/s): climbing at w m/s takes g + vertical_drag_per_s x w of vertical thrust,
+    #: so the tilt that holds a horizontal speed is smaller while climbing (PX4 SIH's drag acts on all three axes;
+    #: calibrate-mock's climbing cruise measures 0.57, a fit over its follow flights' tilt 0.55-0.7). The climb rate
+    #: itself follows the command (the autopilot's vertical loop makes up the drag).
+    vertical_drag_per_s: float = 0.0
     #: ``first_order``: the horizontal speed the vehicle settles at, as a fraction of the commanded one.
     steady_speed_ratio: float = 1.0
     #: ``shaped``: jerk limit of the path (m/s^3). ArduPilot: PSC_JERK_XY (default 5).
@@ -107,10 +112,11 @@ CALIBRATED_DYNAMICS: dict[str, dict[str, float | str]] = {
     # turns; the default scenario held out): of the models that agree with the step table, the one that flies those
     # flights' commands closest to SIH: P 2.0 1/s, I 0.4 1/s^2, D 0.2 s (PX4's own MPC_XY_VEL_*_ACC are 1.8, 0.4,
     # 0.2), 0.2 s airframe lag; speed rms 0.21-0.30 m/s over the flights (the earlier P 1.6 / I 0.5 / D 0 / 0.1 s
-    # fit of the table alone: 0.23-0.42, flying 0.15-0.29 m/s faster than SIH). Take-off overshoot: SIH 0.2-1.9 m.
+    # fit of the table alone: 0.23-0.42, flying 0.15-0.29 m/s faster than SIH). Vertical drag: the climbing cruise
+    # holds 4.8 m/s at 23.7 deg where level 4.5 m/s takes 24.0 (0.57 1/s). Take-off overshoot: SIH 0.2-1.9 m.
     "px4": {"velocity_model": "pi", "velocity_time_constant_s": 0.2, "max_horizontal_accel_m_s2": 9.81,
             "velocity_p_gain_per_s": 2.0, "velocity_i_gain_per_s2": 0.4, "velocity_d_gain_s": 0.2, "drag_per_s": 0.98,
-            "yaw_rate_time_constant_s": 0.45, "takeoff_overshoot_m": 1.0},
+            "vertical_drag_per_s": 0.57, "yaw_rate_time_constant_s": 0.45, "takeoff_overshoot_m": 1.0},
 }
 
 

@@ -127,10 +127,12 @@ class MultirotorModel:
             self.integral_accel_ne_m_s2 = [0.0, 0.0]
             self.thrust_accel_ne_m_s2 = [0.0, 0.0]
             self.accel_ne_m_s2 = [0.0, 0.0]
-        # tilt = the thrust direction that gives the acceleration plus the drag at the current velocity
+        # tilt = the thrust direction that gives the acceleration plus the drag at the current velocity; climbing
+        # against a vertical drag takes more vertical thrust, so the same horizontal force comes with less tilt
         fwd, right = ned_to_body_xy(an + c.drag_per_s * v[0], ae + c.drag_per_s * v[1], s.yaw_rad)
-        s.pitch_rad = -math.atan2(fwd, GRAVITY_M_S2)
-        s.roll_rad = math.atan2(right, GRAVITY_M_S2)
+        up = max(0.5 * GRAVITY_M_S2, GRAVITY_M_S2 - c.vertical_drag_per_s * v[2])
+        s.pitch_rad = -math.atan2(fwd, up)
+        s.roll_rad = math.atan2(right, up)
 
     def _shaped_accel(self, target: list[float], dt: float, armed: bool) -> tuple[float, float]:
         """Advance the shaped model's path toward the horizontal ``target`` (NED m/s) by ``dt`` s and return the

@@ -40,6 +40,24 @@ def test_the_largest_allowed_speed_puts_the_box_top_at_the_margin() -> None:
     assert predicted_top_after(b.max_m_s, box, pitch, speed) == pytest.approx(top_limit, abs=1e-9)
 
 
+def test_the_guard_reads_a_climbing_vehicles_smaller_tilt_as_cruise_not_braking() -> None:
+    # PX4 SIH's drag acts on all three axes: climbing at 1.3 m/s it held 5.1 m/s at 24 deg where the level model
+    # needs 28, and a guard with the level model read the difference as braking and held the speed back.
+    speed, climb, drag = 5.1, 1.3, 0.98
+    cfg = replace(CFG, drag_per_s=drag, vertical_drag_per_s=1.0)
+    tilt_now = steady_tilt_rad(0.0, speed, drag, climb, 1.0)  # cruising (no acceleration), climbing
+    assert math.degrees(tilt_now) == pytest.approx(24.1, abs=0.5)
+    box = box_at_elevation(0.0)
+    b = framing_bound(cfg, box, CAM, -tilt_now, speed, climb)
+    # the acceleration the airframe really gets at the largest tilt the box allows
+    up = GRAVITY_M_S2 + 1.0 * climb
+    a_true = up * math.tan(min(tilt_now + b.room_down_rad, cfg.max_tilt_rad)) - drag * speed
+    assert b.max_m_s == pytest.approx(speed + cfg.velocity_response_s * a_true, abs=1e-9)
+    level_model = framing_bound(replace(cfg, vertical_drag_per_s=0.0), box, CAM, -tilt_now, speed, climb)
+    assert b.max_m_s - level_model.max_m_s > 0.8  # the level model held the command back by 0.9 m/s
+    assert framing_bound(cfg, box, CAM, -tilt_now, speed, 0.0).max_m_s == pytest.approx(level_model.max_m_s)
+
+
 def test_a_box_near_the_top_allows_less_acceleration_than_one_near_the_centre() -> None:
     low = framing_bound(CFG, box_at_elevation(5.0), CAM, 0.0, 3.0)
     high = framing_bound(CFG, box_at_elevation(-12.0), CAM, 0.0, 3.0)

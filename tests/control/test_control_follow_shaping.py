@@ -83,6 +83,17 @@ def test_target_motion_estimates_ground_velocity_and_line_of_sight_rate() -> Non
     assert abs(result.line_of_sight_rate_rad_s - expected) < 0.1 * expected
 
 
+def test_vehicle_motion_estimates_the_climb_rate_from_the_height() -> None:
+    vehicle = VehicleMotion(0.15)
+    dt = 1.0 / 30.0
+    for k in range(60):  # climbing at 1.5 m/s (NED down decreasing), telemetry at 10 Hz
+        t = k * dt
+        vehicle.update(t, VehicleTelemetry(down_m=-25.0 - 1.5 * round(t, 1), yaw_rad=0.0))
+    assert vehicle.climb_rate_m_s == pytest.approx(1.5, abs=0.1)
+    vehicle.update(60 * dt + 1.0, VehicleTelemetry(down_m=-40.0, yaw_rad=0.0))  # a gap: no rate across it
+    assert vehicle.climb_rate_m_s == 0.0
+
+
 def test_target_motion_estimates_the_targets_acceleration_after_a_warm_up() -> None:
     est = TargetMotion(0.3, accel_tau_s=0.3)
     dt = 1.0 / 15.0

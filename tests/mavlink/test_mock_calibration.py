@@ -2,6 +2,7 @@
 flown over a real MAVLink link against the mock (the same code measures a SITL)."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -42,14 +43,18 @@ def test_suggested_keys_reproduce_the_measured_drag() -> None:
 @pytest.mark.slow
 def test_measure_recovers_the_mocks_own_dynamics() -> None:
     # The calibration flown over UDP against the mock whose dynamics are known: what it measures must be them.
-    dyn = calibrated_dynamics("ardupilot")
-    config = MockConfig(personality="ardupilot", speedup=1.0, gimbal=GimbalModelConfig(protocol="none"))
+    dyn = dataclasses.replace(calibrated_dynamics("ardupilot"), vertical_drag_per_s=1.0)
+    config = MockConfig(personality="ardupilot", speedup=1.0, gimbal=GimbalModelConfig(protocol="none"), dynamics=dyn)
     plan = CalibrationPlan(height_m=5.0, step_hold_s=7.0, stop_hold_s=4.0, yaw_hold_s=2.5, loss_watch_s=6.0)
     with loopback_vehicle(config, lambda url: link_config(url, 1)) as (_, link):
         m = measure(link, plan)
     assert m.takeoff_disarmed_refused is True
     assert m.velocity_steady_m_s == pytest.approx(5.0, abs=0.3)
     assert m.drag_per_s == pytest.approx(dyn.drag_per_s, abs=0.06)
+    # climbing at 1.5 m/s against the vertical drag, the same speed is held with less tilt
+    assert m.climb_rate_measured_m_s == pytest.approx(1.5, abs=0.2)
+    assert m.climb_tilt_deg < m.cruise_tilt_deg
+    assert m.vertical_drag_per_s == pytest.approx(1.0, abs=0.35)
     model = simulate_velocity_response(CALIBRATED_DYNAMICS["ardupilot"], plan)
     assert m.velocity_rise_s == pytest.approx(model.rise_s, rel=0.2)
     assert m.stop_time_s == pytest.approx(model.stop_s, rel=0.25)
@@ -70,3 +75,18 @@ def test_suggested_keys_with_a_ramp_lead_by_the_ramp_lag_and_fit_the_shaped_mode
     assert keys["framing.velocity_response_s"] == 1.0  # the guard predicts the loop's regime: the same lag
     assert "dynamics.velocity_shaping_jerk_m_s3" in keys
     assert keys["dynamics.max_horizontal_accel_m_s2"] < 4.0  # the path's limit, not the peak tilt's
+
+
+def test_vertical_drag_comes_from_the_smaller_tilt_while_climbing() -> None:
+    # level: g tan(11.6 deg) = drag x 5 m/s; climbing at 1.5 m/s with k = 1: (g + 1.5) tan(climb tilt) = drag x 5
+    drag = 9.80665 * math.tan(math.radians(11.6)) / 5.0
+    climb_tilt = math.degrees(math.atan(drag * 5.0 / (9.80665 + 1.5)))
+    m = Measurement(velocity_steady_m_s=5.0, cruise_tilt_deg=11.6, climb_speed_m_s=5.0, climb_rate_measured_m_s=1.5,
+                    climb_tilt_deg=climb_tilt)
+    assert m.vertical_drag_per_s == pytest.approx(1.0, abs=1e-6)
+    keys = mock_dynamics_from(m)
+    assert keys["dynamics.vertical_drag_per_s"] == keys["framing.vertical_drag_per_s"] == pytest.approx(1.0)
+    # no climb flown (or too slow to tell): not measured, and no key suggested
+    assert Measurement(velocity_steady_m_s=5.0, cruise_tilt_deg=11.6).vertical_drag_per_s is None
+    assert "framing.vertical_drag_per_s" not in mock_dynamics_from(Measurement(velocity_steady_m_s=5.0,
+                                                                              cruise_tilt_deg=11.6))

@@ -213,3 +213,25 @@ def test_px4_set_up_settles_in_hold_above_its_take_off_height(harness) -> None:
     take_off(link, mock, scenario)
     wait_until(lambda: link.telemetry.mode == "OFFBOARD", 5.0, "OFFBOARD after the set-up")
     assert link.telemetry.height_above_home_m > scenario.vehicle.height_m + 1.5  # Hold kept the overshoot
+
+
+def test_height_above_home_keeps_homes_height_while_armed_when_px4_resends_it_with_noise() -> None:
+    # Once armed, PX4 SIH re-sent HOME_POSITION every 2 s with its altitude and local z moving together by up to
+    # +-1.3 m (z + altitude constant: the estimator's reference), while the local z stayed smooth: the height
+    # above home stepped 13 times a flight, by up to 1.7 m.
+    home = lambda z, alt_m, lat=473977428: _ENC.home_position_encode(lat, 85455967, int(alt_m * 1000), 0.0, 0.0, z,
+                                                                      [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0)
+    hb = lambda armed: _ENC.heartbeat_encode(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4,
+                                            mav.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0, 0, mav.MAV_STATE_ACTIVE)
+    t = update_telemetry(Telemetry(), hb(False), 0.0)
+    t = update_telemetry(t, home(-0.534, 489.585), 0.0)
+    t = update_telemetry(t, home(-0.50, 489.55), 0.0)  # disarmed: a new home height is taken as sent
+    assert t.home_down_m == pytest.approx(-0.50)
+    t = update_telemetry(t, hb(True), 0.0)
+    t = update_telemetry(t, _ENC.local_position_ned_encode(0, 1.0, 2.0, -25.6, 0.0, 0.0, 0.0), 0.0)
+    for z, alt in ((0.53, 488.52), (-1.36, 490.41), (0.27, 488.78), (-1.49, 490.54)):
+        t = update_telemetry(t, home(z, alt), 0.0)
+        assert t.height_above_home_m == pytest.approx(25.1)
+    # a home that moved (here 20 m north) is a new home, armed or not
+    t = update_telemetry(t, home(-3.0, 492.0, lat=473977428 + 1800), 0.0)
+    assert t.height_above_home_m == pytest.approx(22.6)
