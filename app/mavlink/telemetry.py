@@ -163,15 +163,18 @@ def update_telemetry(t: Telemetry, msg: Any, now_s: float | None = None) -> Tele
     if kind == "HOME_POSITION":
         # z: home's down in the local frame (NaN from ArduPilot while it has no origin)
         home_down = float(msg.z) if math.isfinite(msg.z) else None
+        home_alt = msg.altitude / 1000.0
         lat, lon = msg.latitude / 1e7, msg.longitude / 1e7
-        if (t.armed and home_down is not None and t.home_down_m is not None
-                and _within_m(t.home_lat_deg, t.home_lon_deg, lat, lon, HOME_MOVED_M)):
-            # Armed, and home has not moved: keep the height reference. PX4 re-sends home's altitude (and its local
-            # z with it) with the estimator's altitude noise once armed: +-1 m every 2 s on SIH, which stepped the
-            # height above home, the synthetic camera and the ground-plane distance with it.
-            home_down = t.home_down_m
+        if t.armed and _within_m(t.home_lat_deg, t.home_lon_deg, lat, lon, HOME_MOVED_M):
+            # Armed, and home has not moved: keep its height. PX4 re-sends home's altitude (and its local z with it)
+            # with the estimator's altitude noise once armed: +-1 m every 2 s on SIH, which stepped the height above
+            # home, the synthetic camera and the ground-plane distance with it.
+            if home_down is not None and t.home_down_m is not None:
+                home_down = t.home_down_m
+            if t.home_alt_amsl_m is not None:
+                home_alt = t.home_alt_amsl_m
         return replace(t, home_lat_deg=lat, home_lon_deg=lon,
-                       home_alt_amsl_m=msg.altitude / 1000.0, home_down_m=home_down, home_time_s=now)
+                       home_alt_amsl_m=home_alt, home_down_m=home_down, home_time_s=now)
     if kind == "EXTENDED_SYS_STATE":
         return replace(t, landed_state=msg.landed_state, extended_state_time_s=now)
     if kind == "GPS_RAW_INT":

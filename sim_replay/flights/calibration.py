@@ -460,12 +460,12 @@ def measure(link: AutopilotLink, plan: CalibrationPlan = CalibrationPlan(),
     sim.arm(retry_for_s=90.0)
     t0 = time.monotonic()
     sim.takeoff(plan.height_m)
-    sim.wait_until(lambda t: (t.relative_alt_m or 0.0) > 0.9 * plan.height_m, 90.0)
+    sim.wait_until(lambda t: (t.height_above_home_m or 0.0) > 0.9 * plan.height_m, 90.0)
     m.takeoff_time_s = time.monotonic() - t0
     peak = 0.0
     end = time.monotonic() + 6.0
     while time.monotonic() < end:
-        peak = max(peak, link.telemetry.relative_alt_m or 0.0)
+        peak = max(peak, link.telemetry.height_above_home_m or 0.0)
         time.sleep(SAMPLE_S)
     m.takeoff_overshoot_m = max(0.0, peak - plan.height_m)
     if kind is AutopilotKind.PX4:

@@ -38,6 +38,9 @@ class Personality:
     home: tuple[float, float, float]
     pilot_mode: str
     gps_loss_mode: str
+    #: Standard deviation (m) of the noise on home's altitude (and its local z, in step) in each HOME_POSITION sent
+    #: while armed: PX4 SITL (SIH) re-sends home every 2 s with its estimator's altitude noise, up to +-1.5 m.
+    armed_home_altitude_noise_m: float = 0.0
 
     def custom_mode(self, name: str) -> int:
         """Encoded ``custom_mode`` of a mode name."""
@@ -111,6 +114,7 @@ PX4 = Personality(
     home=(47.397742, 8.545594, 488.0),
     pilot_mode="POSCTL",
     gps_loss_mode="LAND",
+    armed_home_altitude_noise_m=0.6,
 )
 
 #: PX4 COM_OBL_RC_ACT values the mock simulates -> mode entered when offboard setpoints are lost.

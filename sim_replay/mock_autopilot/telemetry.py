@@ -102,12 +102,18 @@ class TelemetryEncoding:
         vn, ve, vd = s.velocity_ned_m_s
         return self._encoder.global_position_int_encode(
             int(now * 1000), int(lat * 1e7), int(lon * 1e7), int((self.home[2] + s.altitude_m) * 1000),
-            int(s.altitude_m * 1000), int(vn * 100), int(ve * 100), int(vd * 100), hdg)
+            int((s.altitude_m - self._home_altitude_error_m) * 1000), int(vn * 100), int(ve * 100), int(vd * 100), hdg)
 
     def _home_position(self, now: float) -> Any:
         lat, lon, alt = self.home
-        return self._encoder.home_position_encode(int(lat * 1e7), int(lon * 1e7), int(alt * 1000), 0.0, 0.0, 0.0,
-                                                  [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(now * 1e6))
+        noise = self.p.armed_home_altitude_noise_m
+        # PX4 re-sends home with its estimator's altitude noise once armed; home's local z moves with it (z +
+        # altitude stays the origin's altitude) and so does GLOBAL_POSITION_INT's relative_alt
+        self._home_altitude_error_m = (max(-2.5 * noise, min(2.5 * noise, self._home_noise.gauss(0.0, noise)))
+                                       if self.armed and noise > 0.0 else 0.0)
+        err = self._home_altitude_error_m
+        return self._encoder.home_position_encode(int(lat * 1e7), int(lon * 1e7), int((alt + err) * 1000), 0.0, 0.0,
+                                                  -err, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(now * 1e6))
 
     def _sys_status(self, now: float) -> Any:
         health = _SENSORS if self.gps_ok else _SENSORS & ~(mav.MAV_SYS_STATUS_SENSOR_GPS | mav.MAV_SYS_STATUS_PREARM_CHECK)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import copy
 import logging
 import math
+import random
 import threading
 import time
 from collections import deque
@@ -71,6 +72,9 @@ class MockAutopilot(CommandHandling, ParameterTable, TelemetryEncoding):
                      cfg.home_lon_deg if cfg.home_lon_deg is not None else lon,
                      cfg.home_alt_amsl_m if cfg.home_alt_amsl_m is not None else alt)
         self.model = MultirotorModel(copy.deepcopy(cfg.dynamics), VehicleState())
+        #: The altitude error (m) of the last HOME_POSITION sent (see ``Personality.armed_home_altitude_noise_m``).
+        self._home_altitude_error_m = 0.0
+        self._home_noise = random.Random(cfg.faults.seed + 7919)
         self.gimbal = GimbalModel(cfg.gimbal)
         self.mode = cfg.start_mode or (self.p.hold_mode if cfg.personality == "ardupilot" else "POSCTL")
         if self.mode not in self.p.simulated_modes:

@@ -110,8 +110,9 @@ def test_px4_takeoff_altitude_is_amsl_once_home_is_known(harness) -> None:
     sim = SimulationCommands(link)
     sim.arm()
     sim.takeoff(8.0)
-    t = sim.wait_until(lambda t: (t.relative_alt_m or 0.0) > 7.5, 30.0)
-    assert t.home_alt_amsl_m == pytest.approx(mock.home[2], abs=0.01)
+    t = sim.wait_until(lambda t: (t.height_above_home_m or 0.0) > 7.5, 30.0)
+    # asked for after arming, home comes with PX4's armed altitude noise (see below), within 2.5 sigma
+    assert t.home_alt_amsl_m == pytest.approx(mock.home[2], abs=2.5 * mock.p.armed_home_altitude_noise_m + 0.01)
 
 
 def test_px4_takeoff_without_home_fails_clearly_and_sends_nothing(harness) -> None:
@@ -232,6 +233,36 @@ def test_height_above_home_keeps_homes_height_while_armed_when_px4_resends_it_wi
     for z, alt in ((0.53, 488.52), (-1.36, 490.41), (0.27, 488.78), (-1.49, 490.54)):
         t = update_telemetry(t, home(z, alt), 0.0)
         assert t.height_above_home_m == pytest.approx(25.1)
+        assert t.home_alt_amsl_m == pytest.approx(489.55)  # the AMSL take-off altitude is computed from it
     # a home that moved (here 20 m north) is a new home, armed or not
     t = update_telemetry(t, home(-3.0, 492.0, lat=473977428 + 1800), 0.0)
     assert t.height_above_home_m == pytest.approx(22.6)
+
+
+def test_mock_px4_resends_home_with_altitude_noise_once_armed_and_the_height_stays_smooth(harness) -> None:
+    # The mock reproduces what PX4 SIH does (above): the link's height above home must not follow it.
+    import time
+
+    mock, ports = harness.mock("px4", n_ports=2)
+    link = harness.link(ports[0])
+    gcs = harness.gcs(ports[1])  # a second listener sees the HOME_POSITION bytes the mock sends
+    gcs.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    sim = SimulationCommands(link)
+    sim.arm()
+    sim.takeoff(10.0)
+    wait_until(lambda: link.telemetry.mode == "HOLD" and (link.telemetry.height_above_home_m or 0.0) > 9.5, 20.0,
+               "the take-off to end in Hold")
+    home_alt = link.telemetry.home_alt_amsl_m
+    sent, relative, worst = set(), [], 0.0
+    end = time.monotonic() + 3.0
+    while time.monotonic() < end:
+        msg = gcs.recv_match(type="HOME_POSITION", blocking=True, timeout=0.02)
+        if msg is not None:
+            sent.add(msg.altitude)
+        t = link.telemetry
+        relative.append(t.relative_alt_m)
+        worst = max(worst, abs(t.height_above_home_m - mock.model.state.altitude_m))
+    assert len(sent) >= 3  # home re-sent with other altitudes (0.5 Hz simulated, 10x faster here)
+    assert max(relative) - min(relative) > 0.3  # relative_alt steps with it
+    assert worst < 0.15  # the local position's height, from home's height before arming
+    assert link.telemetry.home_alt_amsl_m == home_alt
