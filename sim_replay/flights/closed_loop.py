@@ -266,10 +266,7 @@ def _anchor(placement: _Placement, link: AutopilotLink, mock: Optional[MockAutop
 
 
 #: The vehicle counts as hovering (before a flight starts) within these of its height (m) and below this speed (m/s).
-#: PX4's Hold keeps the height Takeoff ended at, and PX4 SIH overshoots its take-off height by 0.2-1.9 m: with 0.5 m
-#: the set-up waited for a height Hold never flies back to (turns, speed_changes: "condition not reached"). The
-#: follow loop flies the rest of the way.
-SETTLED_HEIGHT_M = 2.5
+SETTLED_HEIGHT_M = 0.5
 SETTLED_SPEED_M_S = 0.3
 
 

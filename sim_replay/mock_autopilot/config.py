@@ -69,9 +69,6 @@ class DynamicsConfig:
     takeoff_speed_m_s: float = 1.5
     land_speed_m_s: float = 0.7
     default_takeoff_alt_m: float = 2.5
-    #: How far past its take-off altitude the vehicle climbs before the take-off ends (m); it then holds there (PX4's
-    #: Hold keeps the height Takeoff ended at: PX4 SIH 0.2-1.9 m over, ArduPilot SITL 0.01 m).
-    takeoff_overshoot_m: float = 0.0
     #: Linear drag (1/s): at steady horizontal speed v the airframe holds a tilt of atan(drag_per_s * v / g)
     #: against it (``pi``: it also slows the vehicle).
     drag_per_s: float = 0.0
@@ -105,18 +102,20 @@ CALIBRATED_DYNAMICS: dict[str, dict[str, float | str]] = {
     # ArduPilot: the shaped model with its own defaults (WPNAV_ACCEL 2.5 m/s^2, PSC_JERK_XY 5 m/s^3) and 0.12 s of
     # airframe lag: SITL 1.61 s rise, 2.27 s stop, 0.65 s behind a 1.5 m/s^2 ramp; this model 1.62, 2.32, 0.63.
     # (The first-order model that matched the step, 1.3 s, lagged the ramp by 1.2 s.)
+    # Vertical drag: the climbing cruise holds 5.0 m/s at 11.0 deg where level takes 11.6 (0.41 1/s, as horizontal).
     "ardupilot": {"velocity_model": "shaped", "velocity_time_constant_s": 0.12, "max_horizontal_accel_m_s2": 2.5, "velocity_shaping_jerk_m_s3": 5.0,
-                  "drag_per_s": 0.40, "yaw_rate_time_constant_s": 0.3},
+                  "drag_per_s": 0.40, "vertical_drag_per_s": 0.41, "yaw_rate_time_constant_s": 0.3},
     # PX4 SIH: PX4's velocity loop (P e + I integral(e) - D a) against SIH's linear drag (SIH_KDV 1 N per m/s on its
     # 1 kg: 0.98 1/s measured). Fitted by calibrate-mock with three SIH follow flights (speed_changes, stop_and_go,
-    # turns; the default scenario held out): of the models that agree with the step table, the one that flies those
-    # flights' commands closest to SIH: P 2.0 1/s, I 0.4 1/s^2, D 0.2 s (PX4's own MPC_XY_VEL_*_ACC are 1.8, 0.4,
-    # 0.2), 0.2 s airframe lag; speed rms 0.21-0.30 m/s over the flights (the earlier P 1.6 / I 0.5 / D 0 / 0.1 s
-    # fit of the table alone: 0.23-0.42, flying 0.15-0.29 m/s faster than SIH). Vertical drag: the climbing cruise
-    # holds 4.8 m/s at 23.7 deg where level 4.5 m/s takes 24.0 (0.57 1/s). Take-off overshoot: SIH 0.2-1.9 m.
+    # turns; the default scenario held out): of the models that agree with three SIH measurements of the step table,
+    # the one that flies those flights' commands closest to SIH: P 2.2 1/s, I 0.3 1/s^2, D 0.4 s, 0.2 s airframe lag
+    # (effective gains: PX4's own MPC_XY_VEL_*_ACC are 1.8, 0.4, 0.2); speed rms 0.26 m/s over the flights, 0.23 on
+    # two held-out default-scenario flights (the earlier P 1.6 / I 0.5 / D 0 / 0.1 s fit of the table alone: 0.28
+    # and 0.36, flying 0.15-0.3 m/s faster than SIH). Vertical drag: the climbing cruise holds 4.8 m/s at 23.6 deg
+    # where level 4.5 m/s takes 24.0 (0.57-0.59 1/s).
     "px4": {"velocity_model": "pi", "velocity_time_constant_s": 0.2, "max_horizontal_accel_m_s2": 9.81,
-            "velocity_p_gain_per_s": 2.0, "velocity_i_gain_per_s2": 0.4, "velocity_d_gain_s": 0.2, "drag_per_s": 0.98,
-            "vertical_drag_per_s": 0.57, "yaw_rate_time_constant_s": 0.45, "takeoff_overshoot_m": 1.0},
+            "velocity_p_gain_per_s": 2.2, "velocity_i_gain_per_s2": 0.3, "velocity_d_gain_s": 0.4, "drag_per_s": 0.98,
+            "vertical_drag_per_s": 0.57, "yaw_rate_time_constant_s": 0.45},
 }
 
 

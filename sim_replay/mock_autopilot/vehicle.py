@@ -298,12 +298,8 @@ class MockAutopilot(CommandHandling, ParameterTable, TelemetryEncoding):
         return (-n / d * speed, -e / d * speed, 0.0)
 
     def _takeoff_climb_m_s(self) -> float:
-        remaining = self._takeoff_end_alt_m() - self.model.state.altitude_m
+        remaining = (self._takeoff_alt_m or 0.0) - self.model.state.altitude_m
         return max(0.3, min(self.model.cfg.takeoff_speed_m_s, 0.8 * remaining))
-
-    def _takeoff_end_alt_m(self) -> float:
-        """The altitude the take-off ends at (m above home): the commanded one plus the airframe's overshoot."""
-        return (self._takeoff_alt_m or 0.0) + self.model.cfg.takeoff_overshoot_m
 
     def _command_timeout_s(self) -> float:
         if self.p.kind is AutopilotKind.ARDUPILOT:
@@ -312,7 +308,7 @@ class MockAutopilot(CommandHandling, ParameterTable, TelemetryEncoding):
 
     def _after_step(self, now: float) -> None:
         st = self.model.state
-        if self._takeoff_alt_m is not None and st.altitude_m >= self._takeoff_end_alt_m() - 0.05:
+        if self._takeoff_alt_m is not None and st.altitude_m >= self._takeoff_alt_m - 0.05:
             self._takeoff_alt_m = None
             self.events.append((now, "takeoff complete"))
             if self.mode == "TAKEOFF":

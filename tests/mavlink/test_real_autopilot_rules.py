@@ -200,22 +200,6 @@ def test_px4_set_up_runs_the_slow_part_before_offboard(harness) -> None:
     wait_until(lambda: link.telemetry.mode == "OFFBOARD" and link.can_command.ok, 5.0, "OFFBOARD after the hook")
 
 
-def test_px4_set_up_settles_in_hold_above_its_take_off_height(harness) -> None:
-    # PX4 SIH overshoots its take-off height by 0.2-1.9 m and its Hold keeps the height Takeoff ended at. The set-up
-    # waited for the vehicle within 0.5 m of the take-off height, which Hold never flies back to, and failed
-    # ("condition not reached within 40.0 s (mode HOLD)") on turns and speed_changes.
-    import dataclasses
-
-    from sim_replay.mock_autopilot.config import calibrated_dynamics
-
-    scenario = load_scenario("straight_road")
-    mock, ports = harness.mock("px4", dynamics=dataclasses.replace(calibrated_dynamics("px4"), takeoff_overshoot_m=1.8))
-    link = harness.link(ports[0])
-    take_off(link, mock, scenario)
-    wait_until(lambda: link.telemetry.mode == "OFFBOARD", 5.0, "OFFBOARD after the set-up")
-    assert link.telemetry.height_above_home_m > scenario.vehicle.height_m + 1.5  # Hold kept the overshoot
-
-
 def test_height_above_home_keeps_homes_height_while_armed_when_px4_resends_it_with_noise() -> None:
     # Once armed, PX4 SIH re-sent HOME_POSITION every 2 s with its altitude and local z moving together by up to
     # +-1.3 m (z + altitude constant: the estimator's reference), while the local z stayed smooth: the height

@@ -137,17 +137,19 @@ def test_ardupilot_fixed_camera_keeps_the_target_in_frame(ardupilot_sitl: SitlPr
     # December 18: 93-96 % (a 2-9 m/s limit cycle behind the 6 m/s car), fixed by steering each frame with the pose
     # at its capture time and the guard's response time of following a ramp. December 19: 1.8-2.8 m, 2.1-2.6x the
     # mock's, until the frame's capture time became the moment its pose was read (not after the rendering).
-    assert_follows_the_default_scenario(ardupilot_sitl, tmp_path, TUNING / "fixed_camera.toml")
+    assert_follows_the_default_scenario(
+        ardupilot_sitl, tmp_path, TUNING / "fixed_camera.toml",
+        open_gap="ArduPilot SITL with a fixed camera varies from run to run: 0.85-1.46 m in 8 runs on December 24 "
+                 "against the mock's 0.77-1.19 m (0.82-1.82x; 3 of the last 4 above 1.3x), the SITL swinging in a "
+                 "speed limit cycle (8.6 -> 3.8 -> 7.2 m/s) the mock flies more gently (docs/sitl.md)")
 
 
 def test_px4_sih_fixed_camera_keeps_the_target_in_frame(px4_sitl: SitlProcess, tmp_path: Path) -> None:
     # Before: 17 % in frame (the SIH quadrotor holds 24 deg of tilt at 4.5 m/s); then in frame but 15-20 m behind
-    # (the mock: 7.8 m), before the pose at capture time and the guard's ramp response time.
-    assert_follows_the_default_scenario(
-        px4_sitl, tmp_path, TUNING / "fixed_camera_px4_sih.toml", personality="px4",
-        open_gap="with the height from the local position the mock follows 4.1 m behind and PX4 SIH still 6.0-6.5 m "
-                 "(1.49x and 1.57x, December 24): SIH flies 5.4-5.7 m/s under the framing guard's 5.95 m/s cap "
-                 "where the mock's PI model flies 5.8 and is let to 6-8 m/s (docs/sitl.md)")
+    # (the mock: 7.8 m), before the pose at capture time and the guard's ramp response time. Then 6.0-7.1 m,
+    # 1.5-1.8x the mock's, until the link kept home's height while armed (PX4 re-sends it with +-1 m of noise) and
+    # the guard modelled the climb's vertical drag: 3.2-5.5 m, 0.66-1.33x (December 24, 4 runs).
+    assert_follows_the_default_scenario(px4_sitl, tmp_path, TUNING / "fixed_camera_px4_sih.toml", personality="px4")
 
 
 @pytest.mark.parametrize("px4_sitl", [True], indirect=True, ids=["gimbal"])
@@ -159,5 +161,6 @@ def test_px4_sih_with_its_gimbal_keeps_the_target_in_frame(px4_sitl: SitlProcess
     # camera's height stepped with GLOBAL_POSITION_INT's relative_alt (now the local position's height).
     assert_follows_the_default_scenario(
         px4_sitl, tmp_path, personality="px4",
-        open_gap="PX4 SIH with its gimbal flew 1.42x the mock's distance error on December 24 (1.37 m against "
-                 "0.97 m), close to the bound; this set-up is not one of issue 14's three (docs/sitl.md)")
+        open_gap="PX4 SIH with its gimbal flies 1.36-1.42x the mock's distance error (1.54-1.55 m against "
+                 "1.08-1.14 m, December 24), close to the bound; this set-up is not one of issue 14's three "
+                 "(docs/sitl.md)")
