@@ -526,10 +526,12 @@ def measure(link: AutopilotLink, plan: CalibrationPlan = CalibrationPlan(),
     if link.gimbal.present:
         log("gimbal pitch step")
         link.gimbal.set_angles(math.radians(plan.gimbal_start_deg), 0.0)
-        time.sleep(3.0)
+        _hold(link, 3.0, 0.0, 0.0, lambda t: None)  # hovering: PX4 leaves OFFBOARD without setpoints
         target = math.radians(plan.gimbal_step_deg)
         t0 = time.monotonic()
         while time.monotonic() - t0 < 10.0:
+            if not link.send_velocity_body(0.0, 0.0, 0.0, 0.0):
+                raise LinkError(f"setpoint refused: {link.can_command.reason}")
             link.gimbal.set_angles(target, 0.0)
             g = link.telemetry.gimbal_pitch_rad
             if g is not None and abs(g - target) < math.radians(2.0):

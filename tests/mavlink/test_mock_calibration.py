@@ -90,3 +90,16 @@ def test_vertical_drag_comes_from_the_smaller_tilt_while_climbing() -> None:
     assert Measurement(velocity_steady_m_s=5.0, cruise_tilt_deg=11.6).vertical_drag_per_s is None
     assert "framing.vertical_drag_per_s" not in mock_dynamics_from(Measurement(velocity_steady_m_s=5.0,
                                                                               cruise_tilt_deg=11.6))
+
+
+@pytest.mark.slow
+def test_measure_flies_px4_with_a_gimbal_to_the_end() -> None:
+    # The gimbal step streamed no setpoints: PX4 left OFFBOARD for Return after COM_OF_LOSS_T and the next step
+    # failed ("setpoint refused: ... flight mode is RTL").
+    config = MockConfig(personality="px4", speedup=1.0, gimbal=GimbalModelConfig(protocol="v2"))
+    plan = CalibrationPlan(height_m=5.0, step_hold_s=3.0, stop_hold_s=2.0, climb_hold_s=2.5, yaw_hold_s=1.5,
+                           loss_watch_s=3.0)
+    with loopback_vehicle(config, lambda url: link_config(url, 1)) as (_, link):
+        m = measure(link, plan)
+    assert m.gimbal_step_s is not None and m.gimbal_step_s < 3.0
+    assert m.loss_mode == "RTL"  # the last step flown: PX4's offboard-loss failsafe without RC

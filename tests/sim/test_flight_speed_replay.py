@@ -48,7 +48,7 @@ def test_a_flights_commands_replayed_on_the_model_that_flew_it_give_its_speeds(p
     assert own.frames == 150
     assert own.rms_m_s < 0.15
     assert other.rms_m_s > 3 * own.rms_m_s and slow.rms_m_s > 3 * own.rms_m_s
-    assert slow.bias_m_s < -0.1  # a sluggish model flies slower than the vehicle did
+    assert abs(own.bias_m_s) < 0.05
 
 
 def test_the_fit_with_a_flight_picks_a_model_that_flies_it(px4_mock_flight: Path) -> None:
