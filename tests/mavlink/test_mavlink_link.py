@@ -81,8 +81,11 @@ def test_setpoints_move_vehicle_in_body_frame(harness, personality):
     c, s = math.cos(yaw0), math.sin(yaw0)
     vn, ve, vd = st.velocity_ned_m_s
     fwd, right = c * vn + s * ve, -s * vn + c * ve
-    assert fwd == pytest.approx(2.0, abs=0.25)
-    assert right == pytest.approx(1.0, abs=0.2)
+    # the direction is the body frame's (forward twice right); the speed may fall short of the command: PX4's
+    # velocity loop against SIH's drag flies 10-15 % below it for many seconds (the calibrated PX4 mock)
+    assert right / fwd == pytest.approx(0.5, abs=0.05)
+    assert fwd == pytest.approx(2.0, rel=0.2)
+    assert right == pytest.approx(1.0, rel=0.2)
     assert vd == pytest.approx(-0.5, abs=0.15)
     frames = {sp.frame for sp in mock.setpoints_since(0.0) if sp.applied}
     assert frames == ({mav.MAV_FRAME_BODY_OFFSET_NED} if personality == "ardupilot" else {mav.MAV_FRAME_BODY_NED})

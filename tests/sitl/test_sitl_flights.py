@@ -148,7 +148,7 @@ def test_px4_sih_fixed_camera_keeps_the_target_in_frame(px4_sitl: SitlProcess, t
     # Before: 17 % in frame (the SIH quadrotor holds 24 deg of tilt at 4.5 m/s); then in frame but 15-20 m behind
     # (the mock: 7.8 m), before the pose at capture time and the guard's ramp response time. Then 6.0-7.1 m,
     # 1.5-1.8x the mock's, until the link kept home's height while armed (PX4 re-sends it with +-1 m of noise) and
-    # the guard modelled the climb's vertical drag: 3.2-5.5 m, 0.66-1.33x (December 24, 4 runs).
+    # the guard modelled the climb's vertical drag: 3.2-5.5 m, 0.61-1.33x (December 24, 5 runs).
     assert_follows_the_default_scenario(px4_sitl, tmp_path, TUNING / "fixed_camera_px4_sih.toml", personality="px4")
 
 
@@ -161,6 +161,6 @@ def test_px4_sih_with_its_gimbal_keeps_the_target_in_frame(px4_sitl: SitlProcess
     # camera's height stepped with GLOBAL_POSITION_INT's relative_alt (now the local position's height).
     assert_follows_the_default_scenario(
         px4_sitl, tmp_path, personality="px4",
-        open_gap="PX4 SIH with its gimbal flies 1.36-1.42x the mock's distance error (1.54-1.55 m against "
-                 "1.08-1.14 m, December 24), close to the bound; this set-up is not one of issue 14's three "
+        open_gap="PX4 SIH with its gimbal flies 1.18-1.42x the mock's distance error (1.48-1.55 m against "
+                 "1.08-1.25 m, December 24), close to the bound; this set-up is not one of issue 14's three "
                  "(docs/sitl.md)")
