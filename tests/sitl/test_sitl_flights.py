@@ -137,11 +137,8 @@ def test_ardupilot_fixed_camera_keeps_the_target_in_frame(ardupilot_sitl: SitlPr
     # December 18: 93-96 % (a 2-9 m/s limit cycle behind the 6 m/s car), fixed by steering each frame with the pose
     # at its capture time and the guard's response time of following a ramp. December 19: 1.8-2.8 m, 2.1-2.6x the
     # mock's, until the frame's capture time became the moment its pose was read (not after the rendering).
-    assert_follows_the_default_scenario(
-        ardupilot_sitl, tmp_path, TUNING / "fixed_camera.toml",
-        open_gap="ArduPilot SITL with a fixed camera varies from run to run: 0.85-1.46 m in 8 runs on December 24 "
-                 "against the mock's 0.77-1.19 m (0.82-1.82x; 3 of the last 4 above 1.3x), the SITL swinging in a "
-                 "speed limit cycle (8.6 -> 3.8 -> 7.2 m/s) the mock flies more gently (docs/sitl.md)")
+    # December 24, 12 runs: 0.74-1.82x the mock's (10 of 12 within 1.5x; the SITL's own spread, 0.77-1.46 m).
+    assert_follows_the_default_scenario(ardupilot_sitl, tmp_path, TUNING / "fixed_camera.toml")
 
 
 def test_px4_sih_fixed_camera_keeps_the_target_in_frame(px4_sitl: SitlProcess, tmp_path: Path) -> None:
