@@ -311,18 +311,55 @@ def take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scena
     if before_follow_mode is not None:
         before_follow_mode()
     if kind is AutopilotKind.PX4:
-        # PX4 accepts OFFBOARD only after setpoints have streamed (> 2 Hz) for about 1 s.
-        if mock is not None:  # step the simulated clock so the stream is dense in simulated time
+        # PX4 accepts OFFBOARD only after setpoints have streamed (> 2 Hz) for about 1 s, and leaves it again after
+        # COM_OF_LOSS_T without one: the zero setpoints go on until the link sees OFFBOARD (between PX4's ACK and
+        # the HEARTBEAT that shows the mode nothing else streams).
+        if mock is not None:
+            # The mock stays paced: its clock steps with the offers, and is held where the link saw OFFBOARD, for
+            # the flight loop to go on from. (It free-ran here before, at fly-matrix's 20x: a pause of 50 ms on a
+            # loaded host was a second without setpoints, and PX4's failsafe took the vehicle to Hold, or, once
+            # the link had seen OFFBOARD, to Return before the first frame.)
             t = mock.sim_time_s
-            for _ in range(16):
+            for _ in range(16):  # stream densely in simulated time
                 t += 0.1
                 advance_mock(mock, t)
                 link.offer_offboard()
             sim.set_mode("OFFBOARD")
-            mock.run_until(None)
+            deadline = time.monotonic() + 20.0
+            while not link.can_command.ok:
+                if time.monotonic() > deadline:
+                    raise LinkError(f"simulation setup: timed out after 20 s waiting for the follow mode to be "
+                                    f"active (mode {link.telemetry.mode})")
+                t += OFFER_INTERVAL_S
+                advance_mock(mock, t)
+                link.offer_offboard()
         else:
             sim.enter_offboard()
-    wait_for(lambda: link.can_command.ok, 20.0, f"the follow mode to be active (mode {link.telemetry.mode})")
+            wait_for(_offering(link), 20.0, f"the follow mode to be active (mode {link.telemetry.mode})")
+    else:
+        wait_for(lambda: link.can_command.ok, 20.0, f"the follow mode to be active (mode {link.telemetry.mode})")
+
+
+#: While waiting for PX4's OFFBOARD, a zero setpoint is offered at most this often (s; simulated for the mock):
+#: PX4 wants > 2 Hz.
+OFFER_INTERVAL_S = 0.05
+
+
+def _offering(link: AutopilotLink) -> Callable[[], bool]:
+    """A :func:`wait_for` predicate: whether the link may command, offering a zero setpoint (PX4, outside
+    OFFBOARD, :meth:`AutopilotLink.offer_offboard`) every :data:`OFFER_INTERVAL_S` while it may not."""
+    last = [-math.inf]
+
+    def ready() -> bool:
+        if link.can_command.ok:
+            return True
+        now = time.monotonic()
+        if now - last[0] >= OFFER_INTERVAL_S:
+            link.offer_offboard()
+            last[0] = now
+        return False
+
+    return ready
 
 
 def _pose_from_mock(mock: MockAutopilot, placement: _Placement, camera: CameraConfig) -> tuple[CameraPose, float]:

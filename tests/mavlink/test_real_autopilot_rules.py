@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -198,6 +199,22 @@ def test_px4_set_up_runs_the_slow_part_before_offboard(harness) -> None:
     take_off(link, mock, load_scenario("straight_road"), lambda: modes.append(link.telemetry.mode))
     assert modes and modes[0] != "OFFBOARD"
     wait_until(lambda: link.telemetry.mode == "OFFBOARD" and link.can_command.ok, 5.0, "OFFBOARD after the hook")
+
+
+@pytest.mark.slow
+def test_px4_set_up_leaves_the_mock_in_offboard_through_a_pause_before_the_first_frame(harness) -> None:
+    # fly-matrix (mock at 20x, 2 workers on 2 cores): 1 flight in 6-18 ended its set-up in Hold ("timed out after
+    # 20 s waiting for the follow mode to be active (mode HOLD)") or started descending in Return, in-frame 11 %:
+    # the mock free-ran after OFFBOARD, and a pause of 50 ms was a simulated second without setpoints
+    # (COM_OF_LOSS_T). The set-up now streams until the link sees OFFBOARD and leaves the mock's clock held.
+    mock, ports = harness.mock("px4", speedup=20.0)
+    link = harness.link(ports[0])
+    take_off(link, mock, load_scenario("straight_road"))
+    held = mock.sim_time_s
+    time.sleep(0.5)  # a loaded host: the flight loop's first frame comes late
+    mode, armed, _ = mock.snapshot()
+    assert mode == "OFFBOARD" and armed and link.can_command.ok, (mode, link.telemetry.mode)
+    assert mock.sim_time_s == pytest.approx(held)  # the flight loop goes on from here
 
 
 def test_height_above_home_keeps_homes_height_while_armed_when_px4_resends_it_with_noise() -> None:
