@@ -261,6 +261,21 @@ class FollowConfig:
         4.0, "m/s^3", "Jerk limit of the forward/lateral speed command: its acceleration (bounded by "
         "max_accel_m_s2) changes by at most this per second (0 = off: slew limit only).", ge=0.0, le=500.0,
     )
+    manoeuvre_accel_m_s2: float = param(
+        5.0, "m/s^2", "Slew limit of the forward/lateral speed command while the target manoeuvres (its estimated "
+        "tangential ground acceleration, speeding up or braking, at or above manoeuvre_threshold_m_s2; between "
+        "the threshold and twice it the limits move linearly from max_accel_m_s2 / max_jerk_m_s3 to these): the "
+        "command stays quiet behind a steady target and keeps up with one that brakes or starts. 0 = off (always "
+        "max_accel_m_s2).", ge=0.0, le=20.0,
+    )
+    manoeuvre_jerk_m_s3: float = param(
+        10.0, "m/s^3", "Jerk limit of the forward/lateral speed command while the target manoeuvres (see "
+        "manoeuvre_accel_m_s2). 0 = off (always max_jerk_m_s3).", ge=0.0, le=500.0,
+    )
+    manoeuvre_threshold_m_s2: float = param(
+        0.8, "m/s^2", "manoeuvre_accel_m_s2: the target's estimated tangential ground acceleration (its "
+        "magnitude) from which the manoeuvre limits start to apply (fully from twice it).", gt=0.0, le=20.0,
+    )
     target_velocity_feedforward: float = param(
         0.8, "-", "Share of the target's estimated ground velocity (along the vehicle's forward and, with "
         "lateral_enabled, right axis) added to the speed command (0 = off, 1 = full); ground_plane only (box_size "

@@ -34,7 +34,8 @@ from control.controllers import (
 )
 from control.framing import FramingBound, FramingHeight, framing_bound
 from control.limits import SafetyLimits
-from control.motion_estimates import SpeedRatio, TargetMotion, TargetMotionEstimate, VehicleMotion, speed_lead_m_s
+from control.motion_estimates import (SpeedRatio, TargetMotion, TargetMotionEstimate, VehicleMotion, speed_lead_m_s,
+                                      tangential_accel_m_s2)
 from control.search import YawSearch
 from control.setpoint_shaping import JerkLimiter, LineOfSightFilter
 from control.soft_start import EngageBlend, SoftStart
@@ -396,6 +397,7 @@ class Follower:
         if weight < 1.0:
             vx, vy, vz, yaw_rate = self._engage_shape(t_s, motion, (vx, vy, vz, yaw_rate))
         if self.speed_shapers is not None:  # the shaped command never exceeds the (coasting-scaled) limit
+            self._schedule_speed_shaping(ground_motion)
             limit = self.speed.forward_pid.output_limit * scale
             vx = self.speed_shapers[0].update(vx, dt)
             vy = self.speed_shapers[1].update(vy, dt)
@@ -422,6 +424,27 @@ class Follower:
         """The gimbal command kind the controllers produce: ``none`` with a fixed camera or no gimbal axis."""
         g = self.config.gimbal
         return g.mode if (g.pitch_enabled or g.yaw_enabled) and not self.fixed_camera else "none"
+
+    def manoeuvre_weight(self, motion: TargetMotionEstimate | None) -> float:
+        """How far (0..1) the target manoeuvres for the speed command's shaping: 0 below
+        ``follow.manoeuvre_threshold_m_s2`` of estimated tangential ground acceleration (speeding up or braking),
+        1 from twice it, linear between; 0 without a ground-motion estimate."""
+        if motion is None:
+            return 0.0
+        thr = self.config.follow.manoeuvre_threshold_m_s2
+        a = abs(tangential_accel_m_s2(motion.velocity_body_m_s, motion.acceleration_body_m_s2))
+        return min(1.0, max(0.0, (a - thr) / thr))
+
+    def _schedule_speed_shaping(self, motion: TargetMotionEstimate | None) -> None:
+        """Set the speed shapers' slew and jerk limits for this step: ``follow.max_accel_m_s2`` /
+        ``max_jerk_m_s3`` behind a steady target, moving to ``manoeuvre_accel_m_s2`` / ``manoeuvre_jerk_m_s3``
+        (where set, > 0) as :meth:`manoeuvre_weight` rises."""
+        f = self.config.follow
+        w = self.manoeuvre_weight(motion)
+        rate = f.max_accel_m_s2 + w * (f.manoeuvre_accel_m_s2 - f.max_accel_m_s2) if f.manoeuvre_accel_m_s2 > 0 else f.max_accel_m_s2
+        jerk = f.max_jerk_m_s3 + w * (f.manoeuvre_jerk_m_s3 - f.max_jerk_m_s3) if f.manoeuvre_jerk_m_s3 > 0 else f.max_jerk_m_s3
+        for shaper in self.speed_shapers or ():
+            shaper.max_rate, shaper.max_jerk = rate, jerk
 
     def _frame_guard(self, vx: float, bound: FramingBound | None, limit: float) -> tuple[float, str]:
         """Fixed camera: ``vx`` (m/s) within the framing ``bound`` and the speed limit ``limit`` (m/s); a note when

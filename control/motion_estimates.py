@@ -151,6 +151,16 @@ class TargetMotion:
                                     (an * c + ae * s, -an * s + ae * c))
 
 
+def tangential_accel_m_s2(velocity_m_s: tuple[float, float], acceleration_m_s2: tuple[float, float]) -> float:
+    """The part of ``acceleration_m_s2`` (m/s^2) along ``velocity_m_s`` (m/s, the same axes): positive speeding
+    up, negative braking; 0 for a target at rest (no direction yet)."""
+    vx, vy = velocity_m_s
+    speed = math.hypot(vx, vy)
+    if speed < 1e-6:
+        return 0.0
+    return (acceleration_m_s2[0] * vx + acceleration_m_s2[1] * vy) / speed
+
+
 def speed_lead_m_s(velocity_m_s: tuple[float, float], acceleration_m_s2: tuple[float, float],
                    lead_s: float) -> tuple[float, float]:
     """The velocity (m/s, the same axes as the inputs) a target-velocity feed-forward leads by: ``lead_s`` (s) x the
@@ -163,7 +173,7 @@ def speed_lead_m_s(velocity_m_s: tuple[float, float], acceleration_m_s2: tuple[f
     if lead_s <= 0.0 or speed < 1e-6:
         return 0.0, 0.0
     ux, uy = vx / speed, vy / speed
-    along = lead_s * (acceleration_m_s2[0] * ux + acceleration_m_s2[1] * uy)
+    along = lead_s * tangential_accel_m_s2(velocity_m_s, acceleration_m_s2)
     along = max(-speed, min(speed, along))  # a braking target is not led into reversing
     return along * ux, along * uy
 

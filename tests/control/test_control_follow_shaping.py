@@ -132,7 +132,7 @@ def _walking_config(**follow) -> ControlConfig:
     """ground_plane, with every issue-16 behaviour off unless ``follow`` turns it on (the comparison's base)."""
     cfg = ControlConfig()
     base = {"target_velocity_feedforward": 0.0, "target_accel_feedforward_s": 0.0, "max_jerk_m_s3": 0.0,
-            "approach_limit": False}
+            "approach_limit": False, "manoeuvre_accel_m_s2": 0.0, "manoeuvre_jerk_m_s3": 0.0}
     cfg.follow = replace(cfg.follow, distance_source="ground_plane", **{**base, **follow})
     cfg.yaw = replace(cfg.yaw, target_motion_feedforward=0.0, max_jerk_deg_s3=0.0)
     cfg.state_machine = replace(cfg.state_machine, engage_blend_s=0.0)
@@ -324,3 +324,55 @@ def test_an_autopilot_flying_below_its_command_still_closes_the_distance(monkeyp
     monkeypatch.undo()
     unlearned, _ = _deficit_run(monkeypatch, False)
     assert unlearned > 1.5 * learned, (learned, unlearned)  # 1.28 m measured
+
+
+class _BrakingTarget(World):
+    """The closed-loop world with a target driving north at ``target_vn`` that brakes at ``decel`` (m/s^2) from
+    ``start_s`` to a stop, and a vehicle whose speed lags its command by ``tau_v`` (s)."""
+
+    def __init__(self, decel: float, start_s: float, tau_v: float, **kw) -> None:
+        super().__init__(**kw)
+        self.decel, self.start_s, self.tau_v, self.clock = decel, start_s, tau_v, 0.0
+
+    def advance(self, cmd, dt: float, tau_v: float = 0.4, tau_yaw: float = 0.15) -> None:
+        self.clock += dt
+        if self.clock >= self.start_s:
+            self.target_vn = max(0.0, self.target_vn - self.decel * dt)
+        super().advance(cmd, dt, tau_v=self.tau_v, tau_yaw=tau_yaw)
+
+
+def test_manoeuvre_limits_let_the_command_brake_with_a_braking_target_and_stay_quiet_behind_a_steady_one() -> None:
+    # stop_and_go on the mocks: with the steady-target limits (3.5 m/s^2, 4 m/s^3) the command brakes after the car
+    # and the vehicle ends 5-6 m too close at each stop. Here the base limits are tight (1 m/s^2, 2 m/s^3).
+    runs = {}
+    for manoeuvre in (False, True):
+        follow = dict(target_velocity_feedforward=1.0, target_accel_feedforward_s=1.0, approach_limit=True,
+                      max_accel_m_s2=1.0, max_jerk_m_s3=2.0)
+        if manoeuvre:
+            follow.update(manoeuvre_accel_m_s2=4.0, manoeuvre_jerk_m_s3=10.0, manoeuvre_threshold_m_s2=0.4)
+        world = _BrakingTarget(2.0, 8.0, 0.5, target_n=10.0, target_vn=4.0, vx=4.0, gimbal_pitch=math.radians(-30))
+        runs[manoeuvre] = run_loop(world, _walking_config(**follow), 22.0, seed=9, noise_px=1.0, drop_prob=0.0)
+    closest = {k: float(np.min(window(tr, np.array(tr.distance) - 10.0, 8.0))) for k, tr in runs.items()}
+    assert closest[True] > closest[False] + 4.0, closest  # less far past the follow distance at the stop
+    assert closest[True] > -1.5, closest  # measured: -8.5 m with the steady limits, -0.2 m with these
+    # behind the target at rest (its estimated acceleration gone) the steady limits are back: as quiet as without
+    assert _jerk_rms(runs[True], 17.0) < 1.3 * _jerk_rms(runs[False], 17.0) + 0.3  # 1.9 against 1.6 m/s^3
+
+
+def test_manoeuvre_weight_rises_with_the_targets_tangential_acceleration() -> None:
+    from control.follow import Follower
+    from control.motion_estimates import TargetMotionEstimate
+
+    cfg = _walking_config(max_jerk_m_s3=4.0, manoeuvre_accel_m_s2=5.0, manoeuvre_jerk_m_s3=10.0,
+                          manoeuvre_threshold_m_s2=0.5)
+    fc = Follower(cfg)
+    est = lambda v, a: TargetMotionEstimate((0.0, 0.0), v, 0.0, a)
+    assert fc.manoeuvre_weight(None) == 0.0
+    assert fc.manoeuvre_weight(est((6.0, 0.0), (0.2, 0.0))) == 0.0  # steady
+    assert fc.manoeuvre_weight(est((6.0, 0.0), (-0.75, 0.0))) == pytest.approx(0.5)  # braking, half-way
+    assert fc.manoeuvre_weight(est((6.0, 0.0), (-3.0, 0.0))) == 1.0
+    assert fc.manoeuvre_weight(est((6.0, 0.0), (0.0, 3.0))) == 0.0  # turning, not speeding up or braking
+    fc._schedule_speed_shaping(est((6.0, 0.0), (-3.0, 0.0)))
+    assert [(s.max_rate, s.max_jerk) for s in fc.speed_shapers] == [(5.0, 10.0), (5.0, 10.0)]
+    fc._schedule_speed_shaping(est((6.0, 0.0), (0.0, 0.0)))
+    assert [(s.max_rate, s.max_jerk) for s in fc.speed_shapers] == [(cfg.follow.max_accel_m_s2, cfg.follow.max_jerk_m_s3)] * 2
