@@ -441,8 +441,11 @@ class Follower:
         (where set, > 0) as :meth:`manoeuvre_weight` rises."""
         f = self.config.follow
         w = self.manoeuvre_weight(motion)
-        rate = f.max_accel_m_s2 + w * (f.manoeuvre_accel_m_s2 - f.max_accel_m_s2) if f.manoeuvre_accel_m_s2 > 0 else f.max_accel_m_s2
-        jerk = f.max_jerk_m_s3 + w * (f.manoeuvre_jerk_m_s3 - f.max_jerk_m_s3) if f.manoeuvre_jerk_m_s3 > 0 else f.max_jerk_m_s3
+        rate, jerk = f.max_accel_m_s2, f.max_jerk_m_s3
+        if f.manoeuvre_accel_m_s2 > 0.0:
+            rate += w * (f.manoeuvre_accel_m_s2 - f.max_accel_m_s2)
+        if f.manoeuvre_jerk_m_s3 > 0.0:
+            jerk += w * (f.manoeuvre_jerk_m_s3 - f.max_jerk_m_s3)
         for shaper in self.speed_shapers or ():
             shaper.max_rate, shaper.max_jerk = rate, jerk
 

@@ -73,7 +73,10 @@ def test_following_reengages_only_on_pilot_entry_or_gcs_command(harness):
     def cut_and_restore() -> float:
         mock.cut_link()
         assert run_until(loop, frames, None, lambda: not link.following, 5.0), "link loss not noticed"
-        assert loop.follower.state.value == "aborted"
+        # the link's reader thread notices first; the follower aborts on the loop's next frame (CI, loaded 2-core
+        # host: the check right after the link's flag once saw 'following')
+        assert run_until(loop, frames, None, lambda: loop.follower.state.value == "aborted", 1.0), \
+            loop.follower.state.value
         run_until(loop, frames, None, lambda: False, 0.5)
         mock.restore_link()
         assert run_until(loop, frames, None, lambda: link.link_alive, 5.0)
