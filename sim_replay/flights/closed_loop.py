@@ -325,19 +325,10 @@ def take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scena
                 advance_mock(mock, t)
                 link.offer_offboard()
             sim.set_mode("OFFBOARD")
-            deadline = time.monotonic() + 20.0
-            while not link.can_command.ok:
-                if time.monotonic() > deadline:
-                    raise LinkError(f"simulation setup: timed out after 20 s waiting for the follow mode to be "
-                                    f"active (mode {link.telemetry.mode})")
-                t += OFFER_INTERVAL_S
-                advance_mock(mock, t)
-                link.offer_offboard()
         else:
             sim.enter_offboard()
-            wait_for(_offering(link), 20.0, f"the follow mode to be active (mode {link.telemetry.mode})")
-    else:
-        wait_for(lambda: link.can_command.ok, 20.0, f"the follow mode to be active (mode {link.telemetry.mode})")
+    wait_for(_offering(link, mock if kind is AutopilotKind.PX4 else None), 20.0,
+             f"the follow mode to be active (mode {link.telemetry.mode})")
 
 
 #: While waiting for PX4's OFFBOARD, a zero setpoint is offered at most this often (s; simulated for the mock):
@@ -345,18 +336,23 @@ def take_off(link: AutopilotLink, mock: Optional[MockAutopilot], scenario: Scena
 OFFER_INTERVAL_S = 0.05
 
 
-def _offering(link: AutopilotLink) -> Callable[[], bool]:
-    """A :func:`wait_for` predicate: whether the link may command, offering a zero setpoint (PX4, outside
-    OFFBOARD, :meth:`AutopilotLink.offer_offboard`) every :data:`OFFER_INTERVAL_S` while it may not."""
-    last = [-math.inf]
+def _offering(link: AutopilotLink, mock: Optional[MockAutopilot]) -> Callable[[], bool]:
+    """A :func:`wait_for` predicate: whether the link may command, offering a zero setpoint while it may not
+    (:meth:`AutopilotLink.offer_offboard`: PX4 outside OFFBOARD only) every :data:`OFFER_INTERVAL_S`: of real time,
+    or with ``mock`` of the paced mock's simulated time, its clock stepped by as much per poll."""
+    last = [mock.sim_time_s if mock is not None else -math.inf]
 
     def ready() -> bool:
         if link.can_command.ok:
             return True
-        now = time.monotonic()
-        if now - last[0] >= OFFER_INTERVAL_S:
-            link.offer_offboard()
-            last[0] = now
+        if mock is not None:
+            last[0] += OFFER_INTERVAL_S
+            advance_mock(mock, last[0])
+        elif time.monotonic() - last[0] < OFFER_INTERVAL_S:
+            return False
+        else:
+            last[0] = time.monotonic()
+        link.offer_offboard()
         return False
 
     return ready
