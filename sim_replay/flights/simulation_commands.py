@@ -44,16 +44,28 @@ class SimulationCommands:
             params = [mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub if main == PX4_MAIN_AUTO else 0]
         return self._link.command(mav.MAV_CMD_DO_SET_MODE, params)
 
-    def arm(self, retry_for_s: float = 0.0) -> CommandAck:
-        """Arm; keeps retrying a refused arm for ``retry_for_s`` seconds (autopilots refuse until ready)."""
+    def arm(self, retry_for_s: float = 0.0, armed_timeout_s: float = 10.0) -> CommandAck:
+        """Arm; keeps retrying a refused arm for ``retry_for_s`` seconds (autopilots refuse until ready), then waits
+        up to ``armed_timeout_s`` seconds for a HEARTBEAT that shows the vehicle armed (:class:`LinkError` if none).
+
+        The wait matters for what follows: the link keeps home's height from the moment it sees the vehicle armed
+        (PX4 re-sends home with altitude noise once armed, see :func:`app.mavlink.telemetry.update_telemetry`), and
+        a PX4 take-off altitude (AMSL) computed from a home sent between the ACK and that HEARTBEAT took the
+        vehicle to a height the link then read up to 3 m off."""
         deadline = time.monotonic() + retry_for_s
         while True:
             try:
-                return self._link.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, [1])
+                ack = self._link.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, [1])
+                break
             except CommandRejected:
                 if time.monotonic() >= deadline:
                     raise
                 time.sleep(1.0)
+        try:
+            self.wait_until(lambda t: t.armed, armed_timeout_s)
+        except LinkError as exc:
+            raise LinkError(f"{exc}: the arm command was accepted but no HEARTBEAT showed the vehicle armed") from None
+        return ack
 
     def disarm(self) -> CommandAck:
         """Disarm (refused by the autopilot while flying)."""

@@ -267,3 +267,25 @@ def test_mock_px4_resends_home_with_altitude_noise_once_armed_and_the_height_sta
     assert max(relative) - min(relative) > 0.3  # relative_alt steps with it
     assert worst < 0.15  # the local position's height, from home's height before arming
     assert link.telemetry.home_alt_amsl_m == home_alt
+
+
+def test_px4_take_off_altitude_comes_from_the_home_the_link_keeps(harness) -> None:
+    # fly-matrix: a PX4 mock set-up failed "did not settle in Hold at 25.0 +- 0.5 m (height 27.3 m)": the AMSL
+    # take-off altitude was computed from a noisy home sent between the arm ACK and the HEARTBEAT showing the
+    # vehicle armed, and the link then kept another one. Sparse heartbeats and dense homes (set by a ground
+    # station after the link's own stream requests) make the race all but certain.
+    mock, ports = harness.mock("px4", n_ports=2, speedup=2.0)
+    link = harness.link(ports[0])
+    gcs = harness.gcs(ports[1])
+    gcs.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    for msg_id, interval_us in ((mav.MAVLINK_MSG_ID_HEARTBEAT, 2e6), (mav.MAVLINK_MSG_ID_HOME_POSITION, 1e5)):
+        gcs.mav.command_long_send(1, 1, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, interval_us, 0, 0, 0, 0, 0)
+        assert gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=5.0).result == mav.MAV_RESULT_ACCEPTED
+    wait_until(lambda: link.telemetry.home_alt_amsl_m is not None, 10.0, "home before arming")
+    sim = SimulationCommands(link)
+    sim.arm()
+    assert link.telemetry.armed  # the link saw the vehicle armed before anything was computed from home
+    sim.takeoff(10.0)
+    time.sleep(0.5)  # more noisy homes: the link keeps the one it had when it saw the vehicle armed
+    # the link's height above home once the vehicle is at the mock's take-off altitude (m above the true home)
+    assert mock._takeoff_alt_m + link.telemetry.home_down_m == pytest.approx(10.0, abs=0.01)
