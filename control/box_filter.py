@@ -193,14 +193,22 @@ class BoxKalmanFilter:
             d2 = float((innovation.T @ np.linalg.solve(s, innovation))[0, 0])
         return d2 if math.isfinite(d2) else math.inf
 
-    def update(self, box_xywh: Sequence[float], score: float = 1.0) -> FilterUpdate:
-        """Offer a measurement at the state's time (call :meth:`predict` first). Gated jumps are rejected."""
+    def update(self, box_xywh: Sequence[float], score: float = 1.0, weak: bool = False) -> FilterUpdate:
+        """Offer a measurement at the state's time (call :meth:`predict` first). Gated jumps are rejected.
+
+        ``weak``: a low-score box (see ``StateMachineConfig.weak_min_score``): gated by
+        ``weak_gate_mahalanobis_sq`` with a score-1 box's noise, then updated with its own score's noise."""
         self._require_started()
         self._check_box(box_xywh)
-        d2 = self.mahalanobis_sq(box_xywh, score)
-        if not d2 <= self.config.gate_mahalanobis_sq:
-            return FilterUpdate(False, d2, f"gated: jump of {math.sqrt(d2):.1f} sigma "
-                                           f"(gate {math.sqrt(self.config.gate_mahalanobis_sq):.1f})")
+        if weak:
+            d2 = self.mahalanobis_sq(box_xywh, 1.0)
+            gate = self.config.weak_gate_mahalanobis_sq
+        else:
+            d2 = self.mahalanobis_sq(box_xywh, score)
+            gate = self.config.gate_mahalanobis_sq
+        if not d2 <= gate:
+            return FilterUpdate(False, d2, f"gated: {'weak box, ' if weak else ''}jump of {math.sqrt(d2):.1f} sigma "
+                                           f"(gate {math.sqrt(gate):.1f})")
         self._kf.update(self._z(box_xywh), R=self._r(score))
         self._t_last_update_s = self._t_state_s
         return FilterUpdate(True, d2, "accepted")
@@ -213,19 +221,21 @@ class BoxKalmanFilter:
         camera_yaw_rate_rad_s: float = 0.0,
         camera_pitch_rate_rad_s: float = 0.0,
         intrinsics: CameraIntrinsics | None = None,
+        weak: bool = False,
     ) -> FilterUpdate:
-        """Predict to ``t_s`` then update with ``box_xywh`` (``None`` = a miss: predict only).
+        """Predict to ``t_s`` then update with ``box_xywh`` (``None`` = a miss: predict only; ``weak``: see
+        :meth:`update`).
 
-        A box before the filter is started starts it.
+        A box before the filter is started starts it (a weak one does not: nothing to gate it against).
         """
         if not self.initialized:
-            if box_xywh is None:
+            if box_xywh is None or weak:
                 return FilterUpdate(False, float("nan"), "not started")
             return self.start(t_s, box_xywh, score)
         self.predict(t_s, camera_yaw_rate_rad_s, camera_pitch_rate_rad_s, intrinsics)
         if box_xywh is None:
             return FilterUpdate(False, float("nan"), "no measurement")
-        return self.update(box_xywh, score)
+        return self.update(box_xywh, score, weak)
 
     def predict_box(self, t_s: float) -> BoxXYWH:
         """The box ``(x, y, w, h)`` (pixels) predicted at ``t_s`` without changing the filter; the

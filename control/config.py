@@ -51,6 +51,12 @@ class FilterConfig:
         18.5, "-", "Gate: a measurement whose squared Mahalanobis distance exceeds this is rejected "
         "(4 degrees of freedom; 18.5 is the 99.9% chi-square point).", gt=0.0, le=1000.0,
     )
+    weak_gate_mahalanobis_sq: float = param(
+        9.5, "-", "Gate of a weak box (score from state_machine.weak_min_score up to track_min_score): its squared "
+        "Mahalanobis distance, computed with the measurement noise of a score-1 box (not its own, inflated one, which "
+        "would widen the gate as the score falls), must be within this (9.5: the 95% chi-square point, 4 degrees of "
+        "freedom).", gt=0.0, le=1000.0,
+    )
     rotation_compensation: bool = param(
         True, "-", "Shift the predicted box by the camera's own rotation (vehicle yaw, gimbal pitch/yaw) between frames."
     )
@@ -383,6 +389,19 @@ class StateMachineConfig:
     acquire_min_score: float = param(0.5, "-", "Tracker score a frame needs to count as confident while acquiring.", gt=0.0, le=1.0)
     track_min_score: float = param(
         0.3, "-", "While following, a frame below this score counts as a miss (target not seen).", gt=0.0, le=1.0
+    )
+    weak_min_score: float = param(
+        0.15, "-", "While following or coasting, a box scored from this up to track_min_score is a weak box: within "
+        "the filter's weak gate (filter.weak_gate_mahalanobis_sq) of the prediction, and for at most weak_max_s "
+        "after the last box scored track_min_score or more, it updates the filter (with its score's noise), and so "
+        "the tracker's search region and the loops; it is no sighting: the track coasts on it, slowing down, and is "
+        "lost coast_timeout_s after its last strong box (a car turning at a corner changes its look at once: the "
+        "tracker stayed on it at scores of 0.13-0.26 for a second, and dropping those boxes froze the prediction "
+        "until the car left the search region); 0 = off.", ge=0.0, le=1.0,
+    )
+    weak_max_s: float = param(
+        1.5, "s", "Weak boxes alone keep a track for at most this long after its last box scored track_min_score "
+        "or more; then they are misses (coasting, then lost).", ge=0.0, le=60.0,
     )
     acquire_timeout_s: float = param(10.0, "s", "Acquiring without a lock for this long goes to lost.", gt=0.0,
                                      le=600.0)

@@ -54,7 +54,8 @@ class FollowStep:
         transitions: state changes in this step (each with its reason).
         box_xywh: filtered box (pixels), ``None`` without a filter estimate.
         filter_update: what the filter did with this step's box (``None`` when no filter step ran).
-        coast_time_s: seconds since the last accepted measurement (0 while seen).
+        coast_time_s: seconds since the last accepted box scored track_min_score or more (0 while seen; weak boxes,
+            see ``StateMachineConfig.weak_min_score``, do not reset it).
         position_std_px: filter centre std (pixels; grows while coasting), ``nan`` without estimate.
         geometry: target geometry used by the controllers, if any.
         limit_notes: what the safety limits changed.
@@ -117,6 +118,7 @@ class Follower:
         self._last_bearing_rad = 0.0
         self._intrinsics_cache: tuple[tuple[int, int], CameraIntrinsics] | None = None
         self._pending: list[Transition] = []
+        self._last_strong_s: float | None = None  # the last box accepted with score >= track_min_score (s)
 
         #: The fixed-camera framing guard's bound of the last step (None: no fixed camera, guard off, or a box
         #: taller than the allowed window).
@@ -280,9 +282,13 @@ class Follower:
         problem = box_problem(box_xywh)
         if problem is None and not (isinstance(score, (int, float)) and math.isfinite(score)):
             problem = f"invalid score {score!r}"
-        min_score = self.config.state_machine.track_min_score
+        sm = self.config.state_machine
+        min_score = sm.track_min_score
+        weak = False
         if problem is None and score < min_score:
-            problem = f"score {score:.2f} below {min_score:g}"
+            weak = self._weak_allowed(t_s, score)
+            if not weak:
+                problem = f"score {score:.2f} below {min_score:g}"
         measurement = None if problem is not None else tuple(float(v) for v in box_xywh)
         if self.state is FollowState.LOST and measurement is not None:
             self.filter.reset()  # a target seen after loss starts a fresh track
@@ -292,12 +298,36 @@ class Follower:
                                       - (previous.yaw_rad + previous.gimbal_yaw_rad)) / dt
             pitch_rate = ((telemetry.pitch_rad + telemetry.gimbal_pitch_rad)
                           - (previous.pitch_rad + previous.gimbal_pitch_rad)) / dt
-        update = self.filter.step(t_s, measurement, float(score) if measurement else 1.0, yaw_rate, pitch_rate, cam)
+        update = self.filter.step(t_s, measurement, float(score) if measurement else 1.0, yaw_rate, pitch_rate, cam,
+                                  weak)
+        if update.accepted and not weak:
+            self._last_strong_s = t_s
         if measurement is not None and not update.accepted:
             problem = update.reason
             if self.state is FollowState.ACQUIRING:  # while acquiring the tracker is the authority
                 self.filter.start(t_s, measurement, float(score))
+        if weak and update.accepted:
+            # A weak box moves the filter (and with it the tracker's search region and the loops) but is no
+            # sighting: the track coasts on it, slowing down, and is lost coast_timeout_s after its last strong box.
+            return update, False, f"weak box (score {score:.2f} below {min_score:g}) followed within the gate"
         return update, update.accepted, problem or "target not seen"
+
+    def coast_time_s(self, t_s: float | None = None) -> float:
+        """Seconds since the last box scored ``track_min_score`` or more was accepted, at ``t_s`` (default: the
+        filter's time); 0 before any. Weak boxes move the filter but do not reset this."""
+        coast = self.filter.coast_time_s(t_s)
+        if self._last_strong_s is None:
+            return coast
+        t = t_s if t_s is not None else self.filter.time_s
+        return max(coast, t - self._last_strong_s) if t is not None else coast
+
+    def _weak_allowed(self, t_s: float, score: float) -> bool:
+        """Whether a box scored ``score`` (below ``track_min_score``) may be offered to the filter as a weak box:
+        ``state_machine.weak_min_score`` on and reached, the track following or coasting, and its last box scored
+        ``track_min_score`` or more no longer than ``weak_max_s`` ago."""
+        sm = self.config.state_machine
+        return (0.0 < sm.weak_min_score <= score and self.state in (FollowState.FOLLOWING, FollowState.COASTING)
+                and self._last_strong_s is not None and t_s - self._last_strong_s <= sm.weak_max_s)
 
     def _on_transition(self, t_s: float, before: FollowState, transition: Transition, telemetry: VehicleTelemetry) -> None:
         to = transition.to_state
@@ -344,7 +374,7 @@ class Follower:
         scale = 1.0
         reason = "following"
         if state is FollowState.COASTING:
-            coast = self.filter.coast_time_s(t_s)
+            coast = self.coast_time_s(t_s)
             scale = max(0.0, 1.0 - coast / self.config.state_machine.coast_timeout_s)
             reason = f"coasting {coast:.2f} s: slowing down"
         box = self.filter.box_xywh
@@ -522,7 +552,7 @@ class Follower:
             transitions=tuple(transitions),
             box_xywh=self.filter.box_xywh if started else None,
             filter_update=update,
-            coast_time_s=self.filter.coast_time_s() if started else 0.0,
+            coast_time_s=self.coast_time_s() if started else 0.0,
             position_std_px=self.filter.position_std_px if started else float("nan"),
             geometry=geometry,
             limit_notes=tuple(notes),

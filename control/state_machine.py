@@ -6,7 +6,9 @@ timestamps), thresholds come from :class:`control.config.StateMachineConfig`:
 - idle -> acquiring: :meth:`FollowStateMachine.start` (operator asked to follow; tracker started).
 - acquiring -> following: ``acquire_frames`` consecutive frames seen with score >= ``acquire_min_score``.
 - acquiring -> lost: no lock within ``acquire_timeout_s``.
-- following -> coasting: a frame without an accepted box (none, score < ``track_min_score``, or gated).
+- following -> coasting: a frame without an accepted box (none, score < ``track_min_score``, or gated; a weak box,
+  scored from ``weak_min_score`` up to ``track_min_score``, is accepted only within the filter's weak gate and
+  ``weak_max_s`` of the last box scored ``track_min_score`` or more: see :class:`control.follow.Follower`).
 - coasting -> following: the target is seen again within ``coast_timeout_s``.
 - coasting -> lost: not seen for ``coast_timeout_s``.
 - lost -> acquiring: a frame seen with score >= ``acquire_min_score``.
@@ -88,8 +90,8 @@ class FollowStateMachine:
         return self._go(t_s, FollowState.ABORTED, reason)
 
     def update(self, t_s: float, seen: bool, score: float, miss_reason: str = "target not seen") -> Transition | None:
-        """Advance with one frame at ``t_s``: ``seen`` = the filter accepted a box with score >=
-        ``track_min_score``; ``miss_reason`` says why not when ``seen`` is false."""
+        """Advance with one frame at ``t_s``: ``seen`` = the filter accepted a box (scored ``track_min_score`` or
+        more, or a weak box within the weak gate); ``miss_reason`` says why not when ``seen`` is false."""
         cfg = self.config
         if seen:
             self.last_seen_s = t_s

@@ -323,3 +323,58 @@ def test_lost_with_a_rate_gimbal_stops_it_instead_of_re_sending_its_reported_ang
             assert step.command.gimbal_mode == "rate"
             assert step.command.gimbal_pitch_rate_rad_s == 0.0 and step.command.gimbal_yaw_rate_rad_s == 0.0
     assert seen_lost
+
+
+def _weak_run(cfg: ControlConfig, score: float, jump_px: float = 0.0, frames: int = 20):
+    """Engage on BOX, then feed boxes moving right 6 px a frame (20 Hz) scored ``score``, the first one
+    ``jump_px`` further right; returns the follower, the steps and the true centres."""
+    f, t = engaged(cfg)
+    steps, truth = [], []
+    for i in range(frames):
+        t += 0.05
+        x = BOX[0] + jump_px + 6.0 * (i + 1)
+        steps.append(f.step(t, (x, BOX[1], BOX[2], BOX[3]), score, VehicleTelemetry(), intrinsics=CAM))
+        truth.append(x + BOX[2] / 2)
+    return f, steps, truth
+
+
+def test_weak_boxes_near_the_prediction_move_the_filter_while_the_track_coasts() -> None:
+    # turns: at a corner the car's look changes at once and the tracker stayed on it at scores 0.13-0.26 for a
+    # second; the follower dropped those boxes, the prediction froze and the car left the search region (lost).
+    cfg = ControlConfig()
+    f, steps, truth = _weak_run(cfg, 0.2)
+    centre = lambda s: s.box_xywh[0] + s.box_xywh[2] / 2
+    assert all(s.state is FollowState.COASTING for s in steps)  # a weak box is no sighting...
+    assert all(s.filter_update.accepted for s in steps)  # ...but it moves the filter
+    assert abs(centre(steps[-1]) - truth[-1]) < 25.0  # 120 px moved: the filtered box went with it
+    assert steps[-1].coast_time_s == pytest.approx(1.0)  # time since the last strong box: the coasting slows down
+    # without weak boxes the same frames leave the prediction behind
+    off = ControlConfig()
+    off.state_machine.weak_min_score = 0.0
+    _, steps_off, _ = _weak_run(off, 0.2)
+    assert not any(s.filter_update.accepted for s in steps_off)
+    assert abs(centre(steps_off[-1]) - truth[-1]) > 80.0
+
+
+def test_weak_boxes_are_gated_tightly_time_limited_and_a_strong_box_resumes_following() -> None:
+    cfg = ControlConfig()
+    # a weak box 75 px off the prediction is not taken, though a strong one there would be
+    _, steps, _ = _weak_run(cfg, 0.2, jump_px=75.0, frames=1)
+    assert not steps[0].filter_update.accepted and "weak box" in steps[0].filter_update.reason
+    _, strong, _ = _weak_run(cfg, 0.9, jump_px=75.0, frames=1)
+    assert strong[0].filter_update.accepted
+    # below weak_min_score: a miss
+    _, steps, _ = _weak_run(cfg, 0.1, frames=1)
+    assert not steps[0].filter_update.accepted
+    # weak boxes alone keep moving the filter for weak_max_s, then the track is lost at coast_timeout_s
+    sm = cfg.state_machine
+    f, steps, _ = _weak_run(cfg, 0.2, frames=int((sm.coast_timeout_s + 0.5) / 0.05))
+    used = [round(0.05 * (i + 1), 2) for i, s in enumerate(steps) if s.filter_update and s.filter_update.accepted]
+    assert max(used) == pytest.approx(sm.weak_max_s, abs=0.051)
+    lost = next(i for i, s in enumerate(steps) if s.state is FollowState.LOST)
+    assert 0.05 * (lost + 1) == pytest.approx(sm.coast_timeout_s, abs=0.11)  # coasting from the first weak box on
+    # a strong box after weak ones: following again
+    f, steps, _ = _weak_run(cfg, 0.2, frames=10)
+    box = steps[-1].box_xywh
+    step = f.step(0.05 * 16, box, 0.9, VehicleTelemetry(), intrinsics=CAM)
+    assert step.state is FollowState.FOLLOWING and step.coast_time_s == 0.0
