@@ -129,11 +129,6 @@ def _check_values(cfg: ControlConfig, cross_checks: bool = True) -> list[str]:
             f"state_machine.track_min_score: {_show(sm.track_min_score)} must not exceed "
             f"state_machine.acquire_min_score ({_show(sm.acquire_min_score)})"
         )
-    if sm.weak_min_score > 0.0 and not sm.weak_min_score < sm.track_min_score:
-        errors.append(
-            f"state_machine.weak_min_score: {_show(sm.weak_min_score)} must be below "
-            f"state_machine.track_min_score ({_show(sm.track_min_score)}), or 0 (no weak boxes)"
-        )
     if cfg.height.enabled and not lim.min_height_m <= cfg.height.desired_height_m <= lim.max_height_m:
         errors.append(
             f"height.desired_height_m: {_show(cfg.height.desired_height_m)} is outside "

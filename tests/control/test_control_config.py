@@ -68,8 +68,6 @@ def test_toml_and_yaml_files_load_and_partial_tables_keep_defaults(tmp_path: Pat
     ("follow = 3\n", "f.toml: follow: expected a table of keys, got 3"),
     ("[limits]\nmin_height_m = 50\nmax_height_m = 40\n", "limits.min_height_m: 50 must be below limits.max_height_m (40)"),
     ("[state_machine]\ntrack_min_score = 0.8\n", "state_machine.track_min_score: 0.8 must not exceed state_machine.acquire_min_score (0.5)"),
-    ("[state_machine]\nweak_min_score = 0.3\n",
-     "state_machine.weak_min_score: 0.3 must be below state_machine.track_min_score (0.3), or 0 (no weak boxes)"),
     ("[follow]\nmax_speed_m_s = 9\n", "follow.max_speed_m_s: 9 exceeds limits.max_horizontal_speed_m_s (8)"),
     ("[height]\ndesired_height_m = 1\n", "height.desired_height_m: 1 is outside limits.min_height_m..limits.max_height_m (3..100)"),
 ])
