@@ -397,7 +397,8 @@ class StateMachineConfig:
         "the tracker's search region and the loops; it is no sighting: the track coasts on it, slowing down, and is "
         "lost coast_timeout_s after its last strong box (a car turning at a corner changes its look at once: the "
         "tracker stayed on it at scores of 0.13-0.26 for a second, and dropping those boxes froze the prediction "
-        "until the car left the search region); 0 = off.", ge=0.0, le=1.0,
+        "until the car left the search region); 0 = off, and no box is weak when it is at or above "
+        "track_min_score.", ge=0.0, le=1.0,
     )
     weak_max_s: float = param(
         1.5, "s", "Weak boxes alone keep a track for at most this long after its last box scored track_min_score "
