@@ -282,8 +282,7 @@ class Follower:
         problem = box_problem(box_xywh)
         if problem is None and not (isinstance(score, (int, float)) and math.isfinite(score)):
             problem = f"invalid score {score!r}"
-        sm = self.config.state_machine
-        min_score = sm.track_min_score
+        min_score = self.config.state_machine.track_min_score
         weak = False
         if problem is None and score < min_score:
             weak = self._weak_allowed(t_s, score)
@@ -306,6 +305,7 @@ class Follower:
             problem = update.reason
             if self.state is FollowState.ACQUIRING:  # while acquiring the tracker is the authority
                 self.filter.start(t_s, measurement, float(score))
+                self._last_strong_s = t_s
         if weak and update.accepted:
             # A weak box moves the filter (and with it the tracker's search region and the loops) but is no
             # sighting: the track coasts on it, slowing down, and is lost coast_timeout_s after its last strong box.
@@ -315,11 +315,10 @@ class Follower:
     def coast_time_s(self, t_s: float | None = None) -> float:
         """Seconds since the last box scored ``track_min_score`` or more was accepted, at ``t_s`` (default: the
         filter's time); 0 before any. Weak boxes move the filter but do not reset this."""
-        coast = self.filter.coast_time_s(t_s)
-        if self._last_strong_s is None:
-            return coast
         t = t_s if t_s is not None else self.filter.time_s
-        return max(coast, t - self._last_strong_s) if t is not None else coast
+        if self._last_strong_s is None or t is None:
+            return self.filter.coast_time_s(t_s)
+        return max(0.0, t - self._last_strong_s)
 
     def _weak_allowed(self, t_s: float, score: float) -> bool:
         """Whether a box scored ``score`` (below ``track_min_score``) may be offered to the filter as a weak box:
