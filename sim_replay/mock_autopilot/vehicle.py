@@ -42,6 +42,9 @@ _VELOCITY_IGNORE = (mav.POSITION_TARGET_TYPEMASK_VX_IGNORE | mav.POSITION_TARGET
                     | mav.POSITION_TARGET_TYPEMASK_VZ_IGNORE)
 _POSITION_IGNORE = (mav.POSITION_TARGET_TYPEMASK_X_IGNORE | mav.POSITION_TARGET_TYPEMASK_Y_IGNORE
                     | mav.POSITION_TARGET_TYPEMASK_Z_IGNORE)
+#: Longest simulated step (s) between two updates of the mock's behaviour (its flight modes' velocity targets).
+CONTROL_STEP_S = 0.02
+
 _POSITION_MODES = ("GUIDED", "LOITER", "POSHOLD", "BRAKE", "OFFBOARD", "POSCTL", "HOLD", "TAKEOFF")
 
 
@@ -225,12 +228,21 @@ class MockAutopilot(CommandHandling, ParameterTable, TelemetryEncoding):
                 for msg in link.poll():
                     self._receive(msg, link)
             now = self.clock.now_s()
-            self._scheduled_faults(now)
-            self._update_behaviour(now)
-            self.model.step(max(0.0, now - self._last_step_s), self.armed)
-            self.gimbal.step(max(0.0, now - self._last_step_s), self.model.state.roll_rad, self.model.state.pitch_rad)
-            self._last_step_s = now
-            self._after_step(now)
+            # The autopilot's own controllers run at their rate whatever the companion does: a long tick (a loaded
+            # host, times the speedup) is flown in steps of at most CONTROL_STEP_S, each with its own behaviour
+            # update. One behaviour for the whole tick had kept a take-off's climb rate for up to seconds past the
+            # take-off altitude (fly-matrix, 2 workers: PX4 settled in Hold 2-4 m above it).
+            while True:
+                t = min(now, self._last_step_s + CONTROL_STEP_S)
+                self._scheduled_faults(t)
+                self._update_behaviour(t)
+                dt = max(0.0, t - self._last_step_s)
+                self.model.step(dt, self.armed)
+                self.gimbal.step(dt, self.model.state.roll_rad, self.model.state.pitch_rad)
+                self._last_step_s = t
+                self._after_step(t)
+                if t >= now:
+                    break
             self._telemetry(now)
 
     def _scheduled_faults(self, now: float) -> None:

@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from app.mavlink.dialect import mav
+from app.mavlink.dialect import mav, mavutil
 from app.mavlink.modes import px4_custom_mode, PX4_MAIN_POSCTL
 from sim_replay.mock_autopilot import FaultConfig
 from sim_replay.flights.simulation_commands import SimulationCommands
@@ -199,3 +199,57 @@ def test_gimbal_holds_its_pitch_against_the_vehicle_lean_when_stabilised(stabili
         g.step(0.02, 0.0, lean)
     camera = math.degrees(g.state.pitch_rad + lean)
     assert camera == pytest.approx(-40.0 if stabilised else -50.0, abs=0.3)
+
+
+class _HandClock:
+    """A simulated clock stepped by the test (the mock's own free-runs with the host's time)."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def now_s(self) -> float:
+        return self.t
+
+
+@pytest.mark.parametrize("stall_s", [0.0, 2.0])
+def test_px4_take_off_ends_at_its_altitude_even_across_a_long_tick(stall_s: float) -> None:
+    # fly-matrix with 2 workers: PX4 mock flights failed their set-up ("did not settle in Hold at 25.0 +- 0.5 m
+    # (height 29.1 m)"). The mock had computed its take-off climb rate once per tick: a tick that came seconds of
+    # simulated time late (a loaded host at 20x) kept climbing at that rate past the take-off altitude. The
+    # autopilot's controllers run at their own rate whatever the companion computer does.
+    from sim_replay.flights.loopback import free_port
+    from sim_replay.mock_autopilot import MockAutopilot, MockConfig
+
+    port = free_port()
+    mock = MockAutopilot(MockConfig(personality="px4", listen=(f"udpin:127.0.0.1:{port}",)))
+    clock = _HandClock()
+    mock.clock = clock
+    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190)
+    try:
+        def command(cmd: int, params: list[float]) -> None:
+            gcs.mav.command_long_send(1, 1, cmd, 0, *params)
+            for _ in range(200):  # a real byte stream: wait for the mock to receive it
+                mock.tick()
+                if gcs.recv_match(type="COMMAND_ACK", blocking=False) is not None:
+                    return
+                time.sleep(0.005)
+            raise AssertionError(f"no COMMAND_ACK for command {cmd}")
+
+        gcs.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        command(mav.MAV_CMD_COMPONENT_ARM_DISARM, [1, 0, 0, 0, 0, 0, 0])
+        command(mav.MAV_CMD_NAV_TAKEOFF, [0, 0, 0, math.nan, math.nan, math.nan, mock.home[2] + 10.0])
+        top, stalled = 0.0, False
+        while clock.t < 40.0:
+            # one tick that comes stall_s simulated seconds late, about 1 m below the take-off altitude
+            late = stall_s > 0.0 and not stalled and mock.model.state.altitude_m > 8.9
+            stalled = stalled or late
+            clock.t += stall_s if late else 0.05
+            mock.tick()
+            top = max(top, mock.model.state.altitude_m)
+        assert stalled or not stall_s
+        assert mock.mode == "HOLD"
+        assert top < 10.3
+        assert abs(mock.model.state.altitude_m - 10.0) < 0.3
+    finally:
+        gcs.close()
+        mock.close()
