@@ -42,7 +42,9 @@ _VELOCITY_IGNORE = (mav.POSITION_TARGET_TYPEMASK_VX_IGNORE | mav.POSITION_TARGET
                     | mav.POSITION_TARGET_TYPEMASK_VZ_IGNORE)
 _POSITION_IGNORE = (mav.POSITION_TARGET_TYPEMASK_X_IGNORE | mav.POSITION_TARGET_TYPEMASK_Y_IGNORE
                     | mav.POSITION_TARGET_TYPEMASK_Z_IGNORE)
-#: Longest simulated step (s) between two updates of the mock's behaviour (its flight modes' velocity targets).
+#: A tick later than this (simulated s) after the last is flown in steps of CONTROL_STEP_S, each with its own update of
+#: the mock's behaviour (its flight modes' velocity targets); shorter ticks are one step.
+LATE_TICK_S = 0.25
 CONTROL_STEP_S = 0.02
 
 _POSITION_MODES = ("GUIDED", "LOITER", "POSHOLD", "BRAKE", "OFFBOARD", "POSCTL", "HOLD", "TAKEOFF")
@@ -228,12 +230,15 @@ class MockAutopilot(CommandHandling, ParameterTable, TelemetryEncoding):
                 for msg in link.poll():
                     self._receive(msg, link)
             now = self.clock.now_s()
-            # The autopilot's own controllers run at their rate whatever the companion does: a long tick (a loaded
-            # host, times the speedup) is flown in steps of at most CONTROL_STEP_S, each with its own behaviour
-            # update. One behaviour for the whole tick had kept a take-off's climb rate for up to seconds past the
-            # take-off altitude (fly-matrix, 2 workers: PX4 settled in Hold 2-4 m above it).
+            # The autopilot's own controllers run at their rate whatever the companion does: a tick that comes late
+            # (a loaded host, times the speedup) is flown in steps of CONTROL_STEP_S, each with its own behaviour
+            # update. One behaviour for the whole tick had kept a take-off's climb rate for seconds past the
+            # take-off altitude (fly-matrix, 2 workers: PX4 settled in Hold 2-4 m above it). A tick of the usual
+            # length stays one step (sub-stepping every tick changed the flights: the stabilised gimbal's
+            # camera pitch jittered by up to 1 deg between frames).
+            late = now - self._last_step_s > LATE_TICK_S
             while True:
-                t = min(now, self._last_step_s + CONTROL_STEP_S)
+                t = min(now, self._last_step_s + CONTROL_STEP_S) if late else now
                 self._scheduled_faults(t)
                 self._update_behaviour(t)
                 dt = max(0.0, t - self._last_step_s)
