@@ -8,7 +8,8 @@ import pytest
 
 from app.mavlink.dialect import mav, mavutil
 from app.mavlink.modes import px4_custom_mode, PX4_MAIN_POSCTL
-from sim_replay.mock_autopilot import FaultConfig
+from sim_replay.flights.loopback import free_port
+from sim_replay.mock_autopilot import FaultConfig, MockAutopilot, MockConfig
 from sim_replay.flights.simulation_commands import SimulationCommands
 
 from mavlink_helpers import recv_type, wait_until
@@ -217,9 +218,6 @@ def test_px4_take_off_ends_at_its_altitude_even_across_a_long_tick(stall_s: floa
     # (height 29.1 m)"). The mock had computed its take-off climb rate once per tick: a tick that came seconds of
     # simulated time late (a loaded host at 20x) kept climbing at that rate past the take-off altitude. The
     # autopilot's controllers run at their own rate whatever the companion computer does.
-    from sim_replay.flights.loopback import free_port
-    from sim_replay.mock_autopilot import MockAutopilot, MockConfig
-
     port = free_port()
     mock = MockAutopilot(MockConfig(personality="px4", listen=(f"udpin:127.0.0.1:{port}",)))
     clock = _HandClock()
