@@ -236,9 +236,9 @@ class MockAutopilot(CommandHandling, ParameterTable, TelemetryEncoding):
             # take-off altitude (fly-matrix, 2 workers: PX4 settled in Hold 2-4 m above it). A tick of the usual
             # length stays one step (sub-stepping every tick changed the flights: the stabilised gimbal's
             # camera pitch jittered by up to 1 deg between frames).
-            late = now - self._last_step_s > LATE_TICK_S
+            step_s = CONTROL_STEP_S if now - self._last_step_s > LATE_TICK_S else math.inf
             while True:
-                t = min(now, self._last_step_s + CONTROL_STEP_S) if late else now
+                t = min(now, self._last_step_s + step_s)
                 self._scheduled_faults(t)
                 self._update_behaviour(t)
                 dt = max(0.0, t - self._last_step_s)
