@@ -17,6 +17,7 @@ that the target's motion relative to the vehicle causes (what the yaw loop must 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 from control.camera_model import wrap_angle_rad
@@ -178,11 +179,15 @@ def speed_lead_m_s(velocity_m_s: tuple[float, float], acceleration_m_s2: tuple[f
     return along * ux, along * uy
 
 
-#: :class:`SpeedRatio`: the command must exceed this (m/s) for a sample, and change by at most
-#: :data:`STEADY_ACCEL_M_S2` (m/s^2), like the flown speed.
+#: :class:`SpeedRatio`: the smoothed command must exceed this (m/s) for a sample, and the smoothed command and
+#: flown speed must each have changed by at most :data:`STEADY_ACCEL_M_S2` (m/s^2) over the last
+#: :data:`RATIO_WINDOW_S` (s).
 RATIO_MIN_SPEED_M_S = 2.0
-STEADY_ACCEL_M_S2 = 0.3
-#: :class:`SpeedRatio`: time constant (s) of its low-pass and the range its estimate is kept in.
+STEADY_ACCEL_M_S2 = 0.6
+RATIO_WINDOW_S = 1.0
+#: :class:`SpeedRatio`: time constant (s) of the low-pass on the command and on the flown speed (frame-to-frame
+#: noise), of the low-pass on the ratio samples, and the range the estimate is kept in.
+RATIO_SMOOTH_S = 0.5
 RATIO_TAU_S = 2.0
 RATIO_RANGE = (0.6, 1.2)
 
@@ -191,9 +196,14 @@ class SpeedRatio:
     """The autopilot's steady speed gain: flown forward speed / commanded forward speed (1.0 for an autopilot
     that flies its command; PX4 SIH flies about 0.88 of it against drag, measured by `sglafollow calibrate-mock`).
 
-    Sampled only while both the command and the flown speed are steady (each changes by less than
-    :data:`STEADY_ACCEL_M_S2`) above :data:`RATIO_MIN_SPEED_M_S`, low-passed with :data:`RATIO_TAU_S` and kept
-    within :data:`RATIO_RANGE`. The approach limit uses it to turn a wanted flown speed into a command.
+    The command and the flown speed (m/s) are each low-passed with :data:`RATIO_SMOOTH_S` (the same lag on both,
+    so their ratio is the gain, not the loop's noise); a sample is their ratio while both smoothed speeds have
+    been steady over the last :data:`RATIO_WINDOW_S` (changed by at most :data:`STEADY_ACCEL_M_S2` per second)
+    above :data:`RATIO_MIN_SPEED_M_S`. Samples are low-passed with :data:`RATIO_TAU_S` and kept within
+    :data:`RATIO_RANGE`. (Testing steadiness frame by frame on the raw speeds, as before, almost never passed
+    behind a moving target: the command moves by more than 0.02 m/s between frames, and PX4's estimate stayed
+    near 1.0 while it flew 0.88 of its command.) The approach limit uses the estimate to turn a wanted flown
+    speed into a command.
     """
 
     def __init__(self) -> None:
@@ -201,22 +211,36 @@ class SpeedRatio:
 
     def reset(self) -> None:
         self.ratio = 1.0
-        self._last: tuple[float, float, float] | None = None  # t, command, flown
+        self._t_s: float | None = None
+        self._smooth = (0.0, 0.0)  # command, flown (m/s)
+        self._history: deque[tuple[float, float, float]] = deque()  # t, smoothed command, smoothed flown
 
     def update(self, t_s: float, commanded_m_s: float, flown_m_s: float) -> float:
         """Take the forward command sent at the previous step and the forward speed flown now (m/s); returns
         the ratio estimate."""
-        if not (math.isfinite(commanded_m_s) and math.isfinite(flown_m_s)):
+        if not (math.isfinite(commanded_m_s) and math.isfinite(flown_m_s) and math.isfinite(t_s)):
             return self.ratio
-        if self._last is not None:
-            t0, c0, f0 = self._last
-            dt = t_s - t0
-            if 0.0 < dt <= MAX_SAMPLE_GAP_S:
-                steady = (abs(commanded_m_s - c0) <= STEADY_ACCEL_M_S2 * dt
-                          and abs(flown_m_s - f0) <= STEADY_ACCEL_M_S2 * dt)
-                if steady and commanded_m_s > RATIO_MIN_SPEED_M_S and flown_m_s > 0.0:
-                    lo, hi = RATIO_RANGE
-                    sample = min(max(flown_m_s / commanded_m_s, lo), hi)
-                    self.ratio = _blend(self.ratio, sample, dt, RATIO_TAU_S)
-        self._last = (t_s, commanded_m_s, flown_m_s)
+        dt = t_s - self._t_s if self._t_s is not None else 0.0
+        if self._t_s is None or not 0.0 < dt <= MAX_SAMPLE_GAP_S:
+            # first sample or a gap: restart the smoothing (not the estimate)
+            self._t_s, self._smooth = t_s, (commanded_m_s, flown_m_s)
+            self._history.clear()
+            self._history.append((t_s, commanded_m_s, flown_m_s))
+            return self.ratio
+        self._t_s = t_s
+        command = _blend(self._smooth[0], commanded_m_s, dt, RATIO_SMOOTH_S)
+        flown = _blend(self._smooth[1], flown_m_s, dt, RATIO_SMOOTH_S)
+        self._smooth = (command, flown)
+        history = self._history
+        history.append((t_s, command, flown))
+        while len(history) > 1 and t_s - history[1][0] >= RATIO_WINDOW_S:
+            history.popleft()
+        t0, c0, f0 = history[0]
+        span = t_s - t0
+        # (after a restart the window counts once it is 80 % full)
+        steady = (span >= RATIO_WINDOW_S * 0.8 and abs(command - c0) <= STEADY_ACCEL_M_S2 * span
+                  and abs(flown - f0) <= STEADY_ACCEL_M_S2 * span)
+        if steady and command > RATIO_MIN_SPEED_M_S and flown > 0.0:
+            lo, hi = RATIO_RANGE
+            self.ratio = _blend(self.ratio, min(max(flown / command, lo), hi), dt, RATIO_TAU_S)
         return self.ratio

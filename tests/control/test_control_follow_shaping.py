@@ -326,6 +326,31 @@ def test_an_autopilot_flying_below_its_command_still_closes_the_distance(monkeyp
     assert unlearned > 1.5 * learned, (learned, unlearned)  # 1.28 m measured
 
 
+def test_speed_ratio_learns_the_flown_share_of_a_jittering_command_and_ignores_a_ramp() -> None:
+    """The command behind a moving target moves by more than 0.02 m/s between frames (PX4 turns: 6.4-7.4 m/s):
+    the old frame-to-frame steadiness test almost never sampled it (0.97 after 12 s at a true 0.88). The smoothed
+    speeds are steady over a second, and their ratio is the gain; a ramp (flown lags command) is not sampled."""
+    from control.motion_estimates import SpeedRatio
+
+    rng = np.random.default_rng(3)
+    dt, flown = 1.0 / 15.0, 7.0 * 0.88
+    ratio = SpeedRatio()
+    for i in range(int(10.0 / dt)):
+        command = 7.0 + 0.35 * math.sin(2.0 * math.pi * 0.4 * i * dt) + rng.normal(0.0, 0.15)
+        flown += dt / 0.6 * (0.88 * command - flown)
+        ratio.update(i * dt, command, flown)
+    assert ratio.ratio == pytest.approx(0.88, abs=0.02), ratio.ratio
+    ramp = SpeedRatio()
+    flown = 2.0
+    for i in range(int(4.0 / dt)):
+        command = 2.5 + 2.0 * i * dt  # speeding up at 2 m/s^2; an autopilot flying it exactly, 0.6 s late
+        flown += dt / 0.6 * (command - flown)
+        ramp.update(i * dt, command, flown)
+    assert ramp.ratio == 1.0
+    ramp.update(4.0 + 1.0, 5.0, 4.0)  # after a gap: smoothing restarts, no sample
+    assert ramp.ratio == 1.0
+
+
 class _BrakingTarget(World):
     """The closed-loop world with a target driving north at ``target_vn`` that brakes at ``decel`` (m/s^2) from
     ``start_s`` to a stop, and a vehicle whose speed lags its command by ``tau_v`` (s)."""
