@@ -282,6 +282,13 @@ class FollowConfig:
         0.8, "m/s^2", "manoeuvre_accel_m_s2: the target's estimated tangential ground acceleration (its "
         "magnitude) from which the manoeuvre limits start to apply (fully from twice it).", gt=0.0, le=20.0,
     )
+    manoeuvre_turn_threshold_m_s2: float = param(
+        0.8, "m/s^2", "manoeuvre_accel_m_s2 for a turning target: its estimated normal ground acceleration (across "
+        "its velocity: v^2 / turn radius) from which the manoeuvre limits start to apply (fully from twice it; the "
+        "larger of this weight and the tangential one counts). At a corner the target's speed along the vehicle's "
+        "forward axis falls as fast as it turns, and the vehicle must brake as fast as that. 0 = off (turning never "
+        "counts).", ge=0.0, le=20.0,
+    )
     target_velocity_feedforward: float = param(
         0.8, "-", "Share of the target's estimated ground velocity (along the vehicle's forward and, with "
         "lateral_enabled, right axis) added to the speed command (0 = off, 1 = full); ground_plane only (box_size "

@@ -34,8 +34,8 @@ from control.controllers import (
 )
 from control.framing import FramingBound, FramingHeight, framing_bound
 from control.limits import SafetyLimits
-from control.motion_estimates import (SpeedRatio, TargetMotion, TargetMotionEstimate, VehicleMotion, speed_lead_m_s,
-                                      tangential_accel_m_s2)
+from control.motion_estimates import (SpeedRatio, TargetMotion, TargetMotionEstimate, VehicleMotion, normal_accel_m_s2,
+                                      speed_lead_m_s, tangential_accel_m_s2)
 from control.search import YawSearch
 from control.setpoint_shaping import JerkLimiter, LineOfSightFilter
 from control.soft_start import EngageBlend, SoftStart
@@ -455,14 +455,20 @@ class Follower:
         return g.mode if (g.pitch_enabled or g.yaw_enabled) and not self.fixed_camera else "none"
 
     def manoeuvre_weight(self, motion: TargetMotionEstimate | None) -> float:
-        """How far (0..1) the target manoeuvres for the speed command's shaping: 0 below
-        ``follow.manoeuvre_threshold_m_s2`` of estimated tangential ground acceleration (speeding up or braking),
-        1 from twice it, linear between; 0 without a ground-motion estimate."""
+        """How far (0..1) the target manoeuvres for the speed command's shaping: the larger of two weights, each
+        0 below its threshold, 1 from twice it and linear between: the estimated tangential ground acceleration
+        (speeding up or braking) against ``follow.manoeuvre_threshold_m_s2``, and the normal one (turning)
+        against ``follow.manoeuvre_turn_threshold_m_s2`` (where set, > 0); 0 without a ground-motion estimate."""
         if motion is None:
             return 0.0
-        thr = self.config.follow.manoeuvre_threshold_m_s2
-        a = abs(tangential_accel_m_s2(motion.velocity_body_m_s, motion.acceleration_body_m_s2))
-        return min(1.0, max(0.0, (a - thr) / thr))
+        f = self.config.follow
+        velocity, accel = motion.velocity_body_m_s, motion.acceleration_body_m_s2
+        thr = f.manoeuvre_threshold_m_s2
+        weight = (abs(tangential_accel_m_s2(velocity, accel)) - thr) / thr
+        turn = f.manoeuvre_turn_threshold_m_s2
+        if turn > 0.0:
+            weight = max(weight, (normal_accel_m_s2(velocity, accel) - turn) / turn)
+        return min(1.0, max(0.0, weight))
 
     def _schedule_speed_shaping(self, motion: TargetMotionEstimate | None) -> None:
         """Set the speed shapers' slew and jerk limits for this step: ``follow.max_accel_m_s2`` /

@@ -162,6 +162,16 @@ def tangential_accel_m_s2(velocity_m_s: tuple[float, float], acceleration_m_s2: 
     return (acceleration_m_s2[0] * vx + acceleration_m_s2[1] * vy) / speed
 
 
+def normal_accel_m_s2(velocity_m_s: tuple[float, float], acceleration_m_s2: tuple[float, float]) -> float:
+    """The size of the part of ``acceleration_m_s2`` (m/s^2) across ``velocity_m_s`` (m/s, the same axes): the
+    target turning (``v^2 / r`` on a curve of radius ``r``); 0 for a target at rest (no direction yet)."""
+    vx, vy = velocity_m_s
+    speed = math.hypot(vx, vy)
+    if speed < 1e-6:
+        return 0.0
+    return abs(acceleration_m_s2[1] * vx - acceleration_m_s2[0] * vy) / speed
+
+
 def speed_lead_m_s(velocity_m_s: tuple[float, float], acceleration_m_s2: tuple[float, float],
                    lead_s: float) -> tuple[float, float]:
     """The velocity (m/s, the same axes as the inputs) a target-velocity feed-forward leads by: ``lead_s`` (s) x the

@@ -384,19 +384,28 @@ def test_manoeuvre_limits_let_the_command_brake_with_a_braking_target_and_stay_q
     assert _jerk_rms(runs[True], 17.0) < 1.3 * _jerk_rms(runs[False], 17.0) + 0.3  # 1.9 against 1.6 m/s^3
 
 
-def test_manoeuvre_weight_rises_with_the_targets_tangential_acceleration() -> None:
+def test_manoeuvre_weight_rises_with_the_targets_tangential_and_normal_acceleration() -> None:
     from control.follow import Follower
     from control.motion_estimates import TargetMotionEstimate
 
     cfg = _walking_config(max_jerk_m_s3=4.0, manoeuvre_accel_m_s2=5.0, manoeuvre_jerk_m_s3=10.0,
-                          manoeuvre_threshold_m_s2=0.5)
+                          manoeuvre_threshold_m_s2=0.5, manoeuvre_turn_threshold_m_s2=1.5)
     fc = Follower(cfg)
     est = lambda v, a: TargetMotionEstimate((0.0, 0.0), v, 0.0, a)
     assert fc.manoeuvre_weight(None) == 0.0
     assert fc.manoeuvre_weight(est((6.0, 0.0), (0.2, 0.0))) == 0.0  # steady
     assert fc.manoeuvre_weight(est((6.0, 0.0), (-0.75, 0.0))) == pytest.approx(0.5)  # braking, half-way
     assert fc.manoeuvre_weight(est((6.0, 0.0), (-3.0, 0.0))) == 1.0
-    assert fc.manoeuvre_weight(est((6.0, 0.0), (0.0, 3.0))) == 0.0  # turning, not speeding up or braking
+    # turning: the normal part against its own, higher threshold
+    assert fc.manoeuvre_weight(est((6.0, 0.0), (0.0, 1.4))) == 0.0
+    assert fc.manoeuvre_weight(est((6.0, 0.0), (0.0, -2.25))) == pytest.approx(0.5)
+    assert fc.manoeuvre_weight(est((0.0, 6.0), (3.0, 0.0))) == 1.0  # a target moving right, turning
+    assert fc.manoeuvre_weight(est((6.0, 0.0), (0.6, 1.5))) == pytest.approx(0.2)  # the larger weight counts
+    off = Follower(replace(cfg, follow=replace(cfg.follow, manoeuvre_turn_threshold_m_s2=0.0)))
+    assert off.manoeuvre_weight(est((6.0, 0.0), (0.0, 3.0))) == 0.0  # turn weight off
+    # at a corner (the target ahead turning across the line of sight) the limiters take the manoeuvre limits
+    fc._schedule_speed_shaping(est((6.0, 0.0), (0.0, 4.0)))
+    assert [(s.max_rate, s.max_jerk) for s in fc.speed_shapers] == [(5.0, 10.0), (5.0, 10.0)]
     fc._schedule_speed_shaping(est((6.0, 0.0), (-3.0, 0.0)))
     assert [(s.max_rate, s.max_jerk) for s in fc.speed_shapers] == [(5.0, 10.0), (5.0, 10.0)]
     fc._schedule_speed_shaping(est((6.0, 0.0), (0.0, 0.0)))
