@@ -221,27 +221,24 @@ class SpeedRatio:
 
     def reset(self) -> None:
         self.ratio = 1.0
-        self._t_s: float | None = None
-        self._smooth = (0.0, 0.0)  # command, flown (m/s)
-        self._history: deque[tuple[float, float, float]] = deque()  # t, smoothed command, smoothed flown
+        # (t, smoothed command, smoothed flown) over the last RATIO_WINDOW_S; the newest entry is the smoothing's state
+        self._history: deque[tuple[float, float, float]] = deque()
 
     def update(self, t_s: float, commanded_m_s: float, flown_m_s: float) -> float:
         """Take the forward command sent at the previous step and the forward speed flown now (m/s); returns
         the ratio estimate."""
         if not (math.isfinite(commanded_m_s) and math.isfinite(flown_m_s) and math.isfinite(t_s)):
             return self.ratio
-        dt = t_s - self._t_s if self._t_s is not None else 0.0
-        if self._t_s is None or not 0.0 < dt <= MAX_SAMPLE_GAP_S:
-            # first sample or a gap: restart the smoothing (not the estimate)
-            self._t_s, self._smooth = t_s, (commanded_m_s, flown_m_s)
-            self._history.clear()
-            self._history.append((t_s, commanded_m_s, flown_m_s))
-            return self.ratio
-        self._t_s = t_s
-        command = _blend(self._smooth[0], commanded_m_s, dt, RATIO_SMOOTH_S)
-        flown = _blend(self._smooth[1], flown_m_s, dt, RATIO_SMOOTH_S)
-        self._smooth = (command, flown)
         history = self._history
+        dt = t_s - history[-1][0] if history else 0.0
+        if not history or not 0.0 < dt <= MAX_SAMPLE_GAP_S:
+            # first sample or a gap: restart the smoothing (not the estimate)
+            history.clear()
+            history.append((t_s, commanded_m_s, flown_m_s))
+            return self.ratio
+        _, last_command, last_flown = history[-1]
+        command = _blend(last_command, commanded_m_s, dt, RATIO_SMOOTH_S)
+        flown = _blend(last_flown, flown_m_s, dt, RATIO_SMOOTH_S)
         history.append((t_s, command, flown))
         while len(history) > 1 and t_s - history[1][0] >= RATIO_WINDOW_S:
             history.popleft()
