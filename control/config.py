@@ -236,6 +236,12 @@ class GimbalConfig(_AngularLoopRadians):
         "attitude + angle in the image) are smoothed by a critically damped second-order filter that follows a "
         "constant angular rate without lag (0 = off: the raw filtered-box angles).", ge=0.0, le=5.0,
     )
+    target_motion_feedforward: float = param(
+        1.0, "-", "Share of the line-of-sight elevation rate (the target's depression below the horizon changing as "
+        "the horizontal distance and the vehicle's height change, from the target's estimated ground motion "
+        "relative to the vehicle) added to the gimbal pitch-rate command (0 = off, 1 = full); with "
+        "follow.distance_source = ground_plane only.", ge=0.0, le=2.0,
+    )
 
 
 @dataclass

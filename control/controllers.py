@@ -145,15 +145,19 @@ class GimbalController:
         self.yaw_pid.reset()
 
     def update(self, azimuth_rad: float, elevation_rad: float, gimbal_pitch_rad: float, gimbal_yaw_rad: float,
-               dt_s: float, scale: float = 1.0) -> GimbalOutput:
-        """Rates and angle setpoints for the current gimbal angles (rad, relative to the body)."""
+               dt_s: float, scale: float = 1.0, pitch_feedforward_rad_s: float = 0.0) -> GimbalOutput:
+        """Rates and angle setpoints for the current gimbal angles (rad, relative to the body).
+        ``pitch_feedforward_rad_s`` (rad/s, up positive: the ``gimbal.target_motion_feedforward`` share of the
+        line-of-sight elevation rate) is added to the pitch PID's output; the sum is limited like the PID's."""
         g = self.config.gimbal
         pitch_rate = yaw_rate = 0.0
         # kp x dt above max_gain_per_frame: scale the output down (slow frames; see GimbalConfig)
         frame_gain = g.pid.kp * dt_s
         gain_scale = min(1.0, g.max_gain_per_frame / frame_gain) if frame_gain > 0.0 else 1.0
         if g.pitch_enabled:
-            pitch_rate = gain_scale * self.pitch_pid.update(0.0, elevation_rad, dt_s, self.pitch_pid.output_limit * scale)
+            limit = self.pitch_pid.output_limit * scale
+            pitch_rate = gain_scale * self.pitch_pid.update(0.0, elevation_rad, dt_s, limit)
+            pitch_rate = clamp(pitch_rate + pitch_feedforward_rad_s, -limit, limit)
             pitch_rate = _stop_at_limit(pitch_rate, gimbal_pitch_rad, self.pitch_range_rad)
         if g.yaw_enabled:
             yaw_rate = -gain_scale * self.yaw_pid.update(0.0, azimuth_rad, dt_s, self.yaw_pid.output_limit * scale)

@@ -34,8 +34,8 @@ from control.controllers import (
 )
 from control.framing import FramingBound, FramingHeight, framing_bound
 from control.limits import SafetyLimits
-from control.motion_estimates import (SpeedRatio, TargetMotion, TargetMotionEstimate, VehicleMotion, normal_accel_m_s2,
-                                      speed_lead_m_s, tangential_accel_m_s2)
+from control.motion_estimates import (SpeedRatio, TargetMotion, TargetMotionEstimate, VehicleMotion,
+                                      elevation_rate_rad_s, normal_accel_m_s2, speed_lead_m_s, tangential_accel_m_s2)
 from control.search import YawSearch
 from control.setpoint_shaping import JerkLimiter, LineOfSightFilter
 from control.soft_start import EngageBlend, SoftStart
@@ -382,7 +382,7 @@ class Follower:
         motion = self.target_motion.update(t_s, geometry.forward_m, geometry.right_m, telemetry)
         self.last_target_motion = motion
         f = self.config.follow
-        ff_speed, ff_yaw = (0.0, 0.0), 0.0
+        ff_speed, ff_yaw, ff_pitch = (0.0, 0.0), 0.0, 0.0
         target_forward = None  # the approach limit's reference: the target's forward speed, led like the feed-forward
         # Feed-forward needs a metric ground offset: only the ground_plane estimate gives one (box_size's offset
         # scales with the slant range, whose rate is not the target's ground speed).
@@ -398,6 +398,10 @@ class Follower:
             ff_speed = (k * (tvf + lead_f), k * (tvr + lead_r))
             target_forward = tvf + lead_f
             ff_yaw = self.config.yaw.target_motion_feedforward * scale * ground_motion.line_of_sight_rate_rad_s
+            if geometry.distance_m is not None:
+                ff_pitch = self.config.gimbal.target_motion_feedforward * scale * elevation_rate_rad_s(
+                    telemetry.height_agl_m, geometry.distance_m, self.vehicle_motion.climb_rate_m_s,
+                    ground_motion.range_rate_m_s)
         weight = self.engage_blend.weight(t_s)
         desired = None
         if weight < 1.0 and geometry.distance_m is not None:
@@ -414,7 +418,7 @@ class Follower:
         else:
             azimuth, elevation = self._gimbal_angles(geometry, telemetry, dt)
             gimbal = self.gimbal.update(azimuth, elevation, telemetry.gimbal_pitch_rad, telemetry.gimbal_yaw_rad, dt,
-                                        blend_scale)
+                                        blend_scale, ff_pitch)
         vx, vy = self.speed.update(geometry, dt, blend_scale, ff_speed, desired, target_forward, ratio)
         framing = self.fixed_camera and self.config.framing.enabled
         # the tilt budget of the target's box now (fixed camera), for the forward speed and the height offset

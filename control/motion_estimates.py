@@ -88,13 +88,15 @@ class VehicleMotion:
 @dataclass(frozen=True)
 class TargetMotionEstimate:
     """Target ground velocity ``(north, east)`` m/s, the same in yaw-aligned body axes ``(forward, right)`` m/s,
-    the line-of-sight rate from the relative motion, rad/s (positive = the target moves to the right), and the
-    target's ground acceleration in yaw-aligned body axes ``(forward, right)`` m/s^2 (zero while warming up)."""
+    the line-of-sight rate from the relative motion, rad/s (positive = the target moves to the right), the
+    target's ground acceleration in yaw-aligned body axes ``(forward, right)`` m/s^2 (zero while warming up), and
+    the rate of the horizontal distance to the target from the relative motion, m/s (positive = moving apart)."""
 
     velocity_ne_m_s: tuple[float, float]
     velocity_body_m_s: tuple[float, float]
     line_of_sight_rate_rad_s: float
     acceleration_body_m_s2: tuple[float, float] = (0.0, 0.0)
+    range_rate_m_s: float = 0.0
 
 
 class TargetMotion:
@@ -146,10 +148,24 @@ class TargetMotion:
         an, ae = self._accel_ne
         d = math.hypot(off_n, off_e)
         los_rate = ((off_n / d) * re - (off_e / d) * rn) / d if d > 1e-3 else 0.0
+        range_rate = (off_n * rn + off_e * re) / d if d > 1e-3 else 0.0
         if not math.isfinite(los_rate):
             los_rate = 0.0
+        if not math.isfinite(range_rate):
+            range_rate = 0.0
         return TargetMotionEstimate((vn, ve), (vn * c + ve * s, -vn * s + ve * c), los_rate,
-                                    (an * c + ae * s, -an * s + ae * c))
+                                    (an * c + ae * s, -an * s + ae * c), range_rate)
+
+
+def elevation_rate_rad_s(height_m: float, distance_m: float, climb_rate_m_s: float, range_rate_m_s: float) -> float:
+    """The rate (rad/s, positive = rising towards the horizon) of the target's line-of-sight angle above the
+    horizon, ``-atan2(height_m, distance_m)``, for a camera ``height_m`` (m) above the target at horizontal
+    ``distance_m`` (m), climbing at ``climb_rate_m_s`` (m/s, up positive) while the distance changes at
+    ``range_rate_m_s`` (m/s, positive = moving apart): ``(h r' - d h') / (h^2 + d^2)``. 0 at zero range."""
+    denominator = height_m * height_m + distance_m * distance_m
+    if denominator < 1e-6:
+        return 0.0
+    return (height_m * range_rate_m_s - distance_m * climb_rate_m_s) / denominator
 
 
 def tangential_accel_m_s2(velocity_m_s: tuple[float, float], acceleration_m_s2: tuple[float, float]) -> float:

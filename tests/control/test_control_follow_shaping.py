@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from control.config import ControlConfig
-from control.motion_estimates import TargetMotion, VehicleMotion, speed_lead_m_s
+from control.motion_estimates import TargetMotion, VehicleMotion, elevation_rate_rad_s, speed_lead_m_s
 from control.setpoint_shaping import JerkLimiter, LineOfSightFilter
 from control.state_machine import FollowState
 from control.telemetry import VehicleTelemetry
@@ -267,24 +267,30 @@ def test_shaped_commands_still_shrink_with_the_coasting_limit() -> None:
         assert math.hypot(c.vx_body_m_s, c.vy_body_m_s) <= cfg.follow.max_speed_m_s * max(0.0, remaining) + 1e-6
 
 
-def _standing_target_engaged_too_far(approach_limit: bool):
+def _standing_target_engaged_too_far(approach_limit: bool, seed: int):
     cfg = ControlConfig()  # the shipped defaults: jerk limit, feed-forward and engagement blend on
     cfg.follow = replace(cfg.follow, distance_source="ground_plane", approach_limit=approach_limit)
     cfg.height = replace(cfg.height, desired_height_m=8.0)
     world = World(target_n=18.0, height=12.0, gimbal_pitch=math.radians(-30))
-    trace = run_loop(world, cfg, 30.0, seed=3)
-    return np.array(trace.distance) - cfg.follow.desired_distance_m
+    trace = run_loop(world, cfg, 30.0, seed=seed)
+    return np.array(trace.t), np.array(trace.distance) - cfg.follow.desired_distance_m
 
 
 def test_approach_limit_brakes_in_time_to_stop_at_the_follow_distance() -> None:
-    """The jerk limiter's ramp and the vehicle's lag make a plain PID run past a standing target (2.99 m measured
-    with the limit off); the braking curve stops it at the follow distance (0.38 m measured without the
-    target-acceleration lead, 0.81 m with it: the lead passes on some of the estimate's noise)."""
-    without, with_limit = _standing_target_engaged_too_far(False), _standing_target_engaged_too_far(True)
-    assert without[0] > 7.0 and with_limit[0] > 7.0
-    assert -without.min() > 1.5
-    assert -with_limit.min() < 1.0
-    assert abs(with_limit[-1]) < 0.6
+    """The jerk limiter's ramp and the vehicle's lag make a plain PID run past a standing target (3.0-3.8 m measured
+    with the limit off, seeds 3-5); the braking curve stops it near the follow distance (0.6-1.5 m measured, mean
+    1.1 m; the frame timing and box noise of each seed move it by about half a metre)."""
+    without, with_limit = [], []
+    for seed in (3, 4, 5):
+        _, off = _standing_target_engaged_too_far(False, seed)
+        t, on = _standing_target_engaged_too_far(True, seed)
+        assert off[0] > 7.0 and on[0] > 7.0
+        without.append(-off.min())
+        with_limit.append(-on.min())
+        assert -on.min() < 2.0, (seed, -on.min())
+        assert np.mean(np.abs(on[t > 25.0])) < 0.6  # and it settles at the follow distance
+    assert min(without) > 2.5, without
+    assert np.mean(with_limit) < 0.5 * np.mean(without), (with_limit, without)
 
 
 def test_approach_curve_is_the_stopping_speed_for_the_distance_left() -> None:
@@ -410,3 +416,38 @@ def test_manoeuvre_weight_rises_with_the_targets_tangential_and_normal_accelerat
     assert [(s.max_rate, s.max_jerk) for s in fc.speed_shapers] == [(5.0, 10.0), (5.0, 10.0)]
     fc._schedule_speed_shaping(est((6.0, 0.0), (0.0, 0.0)))
     assert [(s.max_rate, s.max_jerk) for s in fc.speed_shapers] == [(cfg.follow.max_accel_m_s2, cfg.follow.max_jerk_m_s3)] * 2
+
+
+def test_elevation_rate_is_the_derivative_of_the_depression_angle() -> None:
+    # camera 10 m above the target, 15 m away, the distance growing at 2 m/s while the vehicle climbs at 0.5 m/s
+    def up_angle(t: float) -> float:
+        return -math.atan2(10.0 + 0.5 * t, 15.0 + 2.0 * t)
+
+    numeric = (up_angle(1e-4) - up_angle(-1e-4)) / 2e-4
+    assert elevation_rate_rad_s(10.0, 15.0, 0.5, 2.0) == pytest.approx(numeric, rel=1e-6)
+    assert elevation_rate_rad_s(10.0, 15.0, 0.0, 2.0) > 0.0  # moving apart: the line of sight rises
+    assert elevation_rate_rad_s(0.0, 0.0, 1.0, 1.0) == 0.0  # no angle at zero range
+
+
+def test_target_motion_estimates_the_range_rate() -> None:
+    est = TargetMotion(0.3)
+    dt = 1.0 / 15.0
+    result = None
+    for k in range(90):  # hovering vehicle; the target 12 m ahead and 5 m right drives away along that line
+        t = k * dt
+        scale = 1.0 + 0.1 * t
+        result = est.update(t, 12.0 * scale, 5.0 * scale, VehicleTelemetry(yaw_rad=0.4))
+    assert result is not None and result.range_rate_m_s == pytest.approx(13.0 * 0.1, rel=0.03)
+
+
+def test_gimbal_feedforward_keeps_the_target_centred_vertically_while_the_distance_changes() -> None:
+    centring = {}
+    for gain in (0.0, 1.0):
+        cfg = _walking_config()
+        cfg.gimbal = replace(cfg.gimbal, target_motion_feedforward=gain)
+        # a target coming towards the vehicle at 3 m/s from 25 m: the depression angle grows while the distance loop
+        # backs off (measured: 1.03 deg mean vertical error without the feed-forward, 0.63 deg with it)
+        world = World(target_n=25.0, target_vn=-3.0, gimbal_pitch=math.radians(-22))
+        trace = run_loop(world, cfg, 14.0, seed=9, noise_px=1.0)
+        centring[gain] = float(np.degrees(np.mean(np.abs(window(trace, trace.elevation, 2.0)))))
+    assert centring[1.0] < 0.75 * centring[0.0], centring
