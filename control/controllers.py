@@ -29,6 +29,11 @@ class TargetGeometry:
         distance_m: estimated distance (m; horizontal for ground_plane), ``None`` when unavailable.
         forward_m, right_m: target offset in the yaw-aligned horizontal body frame (m), or ``None``.
         note: why the distance is unavailable (empty when it is).
+        motion_forward_m, motion_right_m: the offset (m, the same axes) of the point whose motion stands for the
+            target's ground motion (:class:`control.motion_estimates.TargetMotion`): for ``ground_plane`` where
+            the ray through the box *centre* meets the ground (a box that grows or shrinks as the target turns
+            or the tracker's confidence changes moves its bottom edge, not its centre), otherwise
+            ``forward_m``, ``right_m``; ``None`` when unavailable.
     """
 
     azimuth_rad: float
@@ -38,6 +43,8 @@ class TargetGeometry:
     forward_m: float | None
     right_m: float | None
     note: str = ""
+    motion_forward_m: float | None = None
+    motion_right_m: float | None = None
 
 
 class DistanceEstimator:
@@ -47,7 +54,10 @@ class DistanceEstimator:
     the size when follow engaged (the user engages at about the desired distance, so engaging causes
     no forward transient). ``ground_plane``: the ray through the box's bottom centre (the target's
     foot point) is intersected with flat ground ``height_agl_m`` below the camera; that nearest ground point is
-    moved ``follow.ground_point_offset_m`` further along the line of sight (e.g. to the target's centre).
+    moved ``follow.ground_point_offset_m`` further along the line of sight (e.g. to the target's centre). The
+    target's *motion* point (:attr:`TargetGeometry.motion_forward_m`) is where the ray through the box centre
+    meets the ground: its offset from the foot point is nearly constant, so it moves as the target does, while the
+    foot point also moves with every change of the box's height.
     """
 
     def __init__(self, config: ControlConfig) -> None:
@@ -78,11 +88,19 @@ class DistanceEstimator:
             if follow.ground_point_offset_m > 0.0 and near > 1e-6:  # from the nearest point to the chosen one
                 stretch = (near + follow.ground_point_offset_m) / near
                 forward, right = forward * stretch, right * stretch
-            return TargetGeometry(az, el, math.atan2(right, forward), math.hypot(forward, right), forward, right)
+            centre_ray = camera_ray_ned(intrinsics, cx, cy, telemetry.roll_rad, telemetry.pitch_rad, telemetry.yaw_rad,
+                                        telemetry.gimbal_pitch_rad, telemetry.gimbal_yaw_rad)
+            centre = ground_intersection_ned(centre_ray, telemetry.height_agl_m, follow.min_ground_ray_rad)
+            motion_f = motion_r = None
+            if centre is not None:
+                motion_f, motion_r = centre[0] * c + centre[1] * s, -centre[0] * s + centre[1] * c
+            return TargetGeometry(az, el, math.atan2(right, forward), math.hypot(forward, right), forward, right,
+                                  motion_forward_m=motion_f, motion_right_m=motion_r)
         if self.reference_size_px is None:
             return TargetGeometry(az, el, bearing, None, None, None, "box_size: no reference size (not engaged)")
         distance = follow.desired_distance_m * self.reference_size_px / math.sqrt(w * h)
-        return TargetGeometry(az, el, bearing, distance, distance * math.cos(bearing), distance * math.sin(bearing))
+        forward, right = distance * math.cos(bearing), distance * math.sin(bearing)
+        return TargetGeometry(az, el, bearing, distance, forward, right, motion_forward_m=forward, motion_right_m=right)
 
 
 class YawRateController:

@@ -379,7 +379,7 @@ class Follower:
         box = self.filter.box_xywh
         geometry = self.distance.estimate(box, cam, telemetry)
         self._last_bearing_rad = geometry.bearing_body_rad
-        motion = self.target_motion.update(t_s, geometry.forward_m, geometry.right_m, telemetry)
+        motion = self.target_motion.update(t_s, geometry.motion_forward_m, geometry.motion_right_m, telemetry)
         self.last_target_motion = motion
         f = self.config.follow
         ff_speed, ff_yaw, ff_pitch = (0.0, 0.0), 0.0, 0.0

@@ -6,8 +6,8 @@ not changed since the previous step (telemetry slower than the camera) is not a 
 taken over the time since the position last changed (at most :data:`MAX_SAMPLE_GAP_S`).
 
 :class:`TargetMotion` estimates the target's ground velocity (NED, m/s) from the target's horizontal offset
-(from the filtered box and the camera geometry, :class:`control.controllers.TargetGeometry`, yaw-aligned
-body axes) and the vehicle's position: ``p_target = p_vehicle + R(yaw) (forward, right)``, differentiated and
+(from the filtered box and the camera geometry: the motion point of :class:`control.controllers.TargetGeometry`,
+yaw-aligned body axes) and the vehicle's position: ``p_target = p_vehicle + R(yaw) (forward, right)``, differentiated and
 low-passed with time constant ``tau_s``; its acceleration, the derivative of that low-passed velocity low-passed
 again with ``accel_tau_s`` (zero until the velocity estimate has settled, :data:`ACCEL_WARM_UP_TAUS` x ``tau_s``
 after a reset, so the velocity estimate's own rise from zero is not read as an acceleration); and the

@@ -252,6 +252,33 @@ def test_ground_point_offset_moves_the_distance_to_a_point_beyond_the_nearest_ed
     assert far.bearing_body_rad == pytest.approx(near.bearing_body_rad)
 
 
+def test_the_targets_motion_point_ignores_a_box_that_grows_about_its_centre() -> None:
+    # A standing target whose box grows from 40 to 70 px about the same centre (the tracker's box as a car turns
+    # broadside, or as its score recovers): the foot point (bottom edge) comes 2 m closer, which the ground-motion
+    # estimate read as the target driving towards the vehicle; the box centre's ground point stays put.
+    from control.controllers import DistanceEstimator
+    from test_control_closed_loop import CAM
+
+    world = World(target_n=20.0, target_e=2.0, height=15.0, gimbal_pitch=math.radians(-35))
+    estimator = DistanceEstimator(_walking_config())
+    foot, centre = TargetMotion(0.3), TargetMotion(0.3)
+    cx, cy = world.box()[0] + world.box()[2] / 2, world.box()[1] + world.box()[3] / 2
+    dt = 1.0 / 15.0
+    foot_speed, centre_speed = [], []
+    for k in range(30):
+        size = 40.0 + 30.0 * min(1.0, k / 15.0)  # grows over 1 s, then holds
+        g = estimator.estimate((cx - size / 2, cy - size / 2, size, size), CAM, world.telemetry())
+        f = foot.update(k * dt, g.forward_m, g.right_m, world.telemetry())
+        c = centre.update(k * dt, g.motion_forward_m, g.motion_right_m, world.telemetry())
+        foot_speed.append(math.hypot(*f.velocity_ne_m_s))
+        centre_speed.append(math.hypot(*c.velocity_ne_m_s))
+    assert max(foot_speed) > 1.0  # the foot point "moved" at more than 1 m/s
+    assert max(centre_speed) < 1e-9  # the motion point did not move
+    g = estimator.estimate(world.box(), CAM, world.telemetry())
+    assert math.atan2(g.motion_right_m, g.motion_forward_m) == pytest.approx(g.bearing_body_rad, abs=0.01)
+    assert math.hypot(g.motion_forward_m, g.motion_right_m) > g.distance_m  # the centre's ray meets the ground beyond
+
+
 def test_shaped_commands_still_shrink_with_the_coasting_limit() -> None:
     from test_control_closed_loop import _commands_between
 
