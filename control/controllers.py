@@ -75,25 +75,16 @@ class DistanceEstimator:
         bearing = telemetry.gimbal_yaw_rad + az
         follow = self.config.follow
         if follow.distance_source == "ground_plane":
-            ray = camera_ray_ned(intrinsics, cx, box_xywh[1] + h, telemetry.roll_rad, telemetry.pitch_rad,
-                                 telemetry.yaw_rad, telemetry.gimbal_pitch_rad, telemetry.gimbal_yaw_rad)
-            offset = ground_intersection_ned(ray, telemetry.height_agl_m, follow.min_ground_ray_rad)
-            if offset is None:
+            foot = self._ground_offset(intrinsics, cx, box_xywh[1] + h, telemetry)
+            if foot is None:
                 return TargetGeometry(az, el, bearing, None, None, None,
                                       "ground_plane: target ray not below the horizon")
-            c, s = math.cos(telemetry.yaw_rad), math.sin(telemetry.yaw_rad)
-            forward = offset[0] * c + offset[1] * s
-            right = -offset[0] * s + offset[1] * c
+            forward, right = foot
             near = math.hypot(forward, right)
             if follow.ground_point_offset_m > 0.0 and near > 1e-6:  # from the nearest point to the chosen one
                 stretch = (near + follow.ground_point_offset_m) / near
                 forward, right = forward * stretch, right * stretch
-            centre_ray = camera_ray_ned(intrinsics, cx, cy, telemetry.roll_rad, telemetry.pitch_rad, telemetry.yaw_rad,
-                                        telemetry.gimbal_pitch_rad, telemetry.gimbal_yaw_rad)
-            centre = ground_intersection_ned(centre_ray, telemetry.height_agl_m, follow.min_ground_ray_rad)
-            motion_f = motion_r = None
-            if centre is not None:
-                motion_f, motion_r = centre[0] * c + centre[1] * s, -centre[0] * s + centre[1] * c
+            motion_f, motion_r = self._ground_offset(intrinsics, cx, cy, telemetry) or (None, None)
             return TargetGeometry(az, el, math.atan2(right, forward), math.hypot(forward, right), forward, right,
                                   motion_forward_m=motion_f, motion_right_m=motion_r)
         if self.reference_size_px is None:
@@ -101,6 +92,19 @@ class DistanceEstimator:
         distance = follow.desired_distance_m * self.reference_size_px / math.sqrt(w * h)
         forward, right = distance * math.cos(bearing), distance * math.sin(bearing)
         return TargetGeometry(az, el, bearing, distance, forward, right, motion_forward_m=forward, motion_right_m=right)
+
+
+    def _ground_offset(self, intrinsics: CameraIntrinsics, u_px: float, v_px: float,
+                       telemetry: VehicleTelemetry) -> tuple[float, float] | None:
+        """``(forward, right)`` (m, yaw-aligned horizontal body frame) of the flat-ground point seen at pixel
+        ``(u_px, v_px)``; ``None`` when its ray is not at least ``follow.min_ground_ray_rad`` below the horizon."""
+        ray = camera_ray_ned(intrinsics, u_px, v_px, telemetry.roll_rad, telemetry.pitch_rad, telemetry.yaw_rad,
+                             telemetry.gimbal_pitch_rad, telemetry.gimbal_yaw_rad)
+        offset = ground_intersection_ned(ray, telemetry.height_agl_m, self.config.follow.min_ground_ray_rad)
+        if offset is None:
+            return None
+        c, s = math.cos(telemetry.yaw_rad), math.sin(telemetry.yaw_rad)
+        return offset[0] * c + offset[1] * s, -offset[0] * s + offset[1] * c
 
 
 class YawRateController:

@@ -147,12 +147,11 @@ class TargetMotion:
         rn, re = self._relative_ne
         an, ae = self._accel_ne
         d = math.hypot(off_n, off_e)
-        los_rate = ((off_n / d) * re - (off_e / d) * rn) / d if d > 1e-3 else 0.0
-        range_rate = (off_n * rn + off_e * re) / d if d > 1e-3 else 0.0
-        if not math.isfinite(los_rate):
-            los_rate = 0.0
-        if not math.isfinite(range_rate):
-            range_rate = 0.0
+        los_rate = range_rate = 0.0
+        if d > 1e-3:
+            los_rate = ((off_n / d) * re - (off_e / d) * rn) / d
+            range_rate = (off_n * rn + off_e * re) / d
+        los_rate, range_rate = (v if math.isfinite(v) else 0.0 for v in (los_rate, range_rate))
         return TargetMotionEstimate((vn, ve), (vn * c + ve * s, -vn * s + ve * c), los_rate,
                                     (an * c + ae * s, -an * s + ae * c), range_rate)
 

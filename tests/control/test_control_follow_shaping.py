@@ -262,7 +262,8 @@ def test_the_targets_motion_point_ignores_a_box_that_grows_about_its_centre() ->
     world = World(target_n=20.0, target_e=2.0, height=15.0, gimbal_pitch=math.radians(-35))
     estimator = DistanceEstimator(_walking_config())
     foot, centre = TargetMotion(0.3), TargetMotion(0.3)
-    cx, cy = world.box()[0] + world.box()[2] / 2, world.box()[1] + world.box()[3] / 2
+    x, y, w, h = world.box()
+    cx, cy = x + w / 2, y + h / 2
     dt = 1.0 / 15.0
     foot_speed, centre_speed = [], []
     for k in range(30):
